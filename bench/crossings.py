@@ -8,15 +8,21 @@ waypoint miss, the minimum scaled distance, the maximum thrust, the mean deviati
 reference, the convergence and fallback rates and the filter's wall time (after a compile run on
 a short show of the same swarm size), and a summary (certified count per family).
 
+Every variant runs twice in the same process: with the configuration's defaults and with a
+baseline (``--baseline-iterations``, default 200: the solver cap before it was raised to 600), so
+the summary compares the two side by side.
+
     python bench/crossings.py              # seeds 0–7 × move time 6 s and 8 s, and the swaps
     python bench/crossings.py --quick      # seeds 0–3
     python bench/crossings.py --seeds 2 5 --move-times 6   # a subset
+    python bench/crossings.py --baseline-iterations 0      # no baseline
 """
 
 from __future__ import annotations
 
 import argparse
 import collections
+import dataclasses
 import json
 import os
 import sys
@@ -27,7 +33,7 @@ os.environ.setdefault("SCIPY_ARRAY_API", "1")
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from swarmgpt.config import SwarmConfig, arena_for  # noqa: E402
+from swarmgpt.config import FilterSettings, SwarmConfig, arena_for  # noqa: E402
 from swarmgpt.safety import certify, filter_reference  # noqa: E402
 from swarmgpt.safety import scenes  # noqa: E402
 
@@ -37,31 +43,35 @@ SWAPS = ((6, 3.0, 4.0), (10, 4.0, 5.0), (10, 4.0, 6.0), (10, 4.0, 8.0))
 SWAP_HEIGHT = 1.2  # m
 
 
-def _config(reference) -> SwarmConfig:
+def _config(reference, max_iterations: int | None = None) -> SwarmConfig:
     start = np.asarray(reference.pos[:, 0], dtype=float)
-    return SwarmConfig(positions=start, arena=arena_for(start))
+    config = SwarmConfig(positions=start, arena=arena_for(start))
+    if max_iterations:
+        config = dataclasses.replace(config, filter=dataclasses.replace(config.filter, max_iterations=max_iterations))
+    return config
 
 
-def _compiled(n: int, seen: set[int]) -> None:
-    """Compile the filter for ``n`` drones once, on a 1 s hover, so wall times exclude it."""
-    if n in seen:
+def _compiled(n: int, max_iterations: int | None, seen: set) -> None:
+    """Compile the filter for ``n`` drones once per setting, on a 1 s hover, so wall times exclude it."""
+    if (n, max_iterations) in seen:
         return
     start = scenes.grid(n, 0.9, 1.0)
     hover = scenes.reference_from_waypoints(np.array([0.0, 1.0]), np.stack([start, start], axis=1))
-    filter_reference(hover, _config(hover))
-    seen.add(n)
+    filter_reference(hover, _config(hover, max_iterations))
+    seen.add((n, max_iterations))
 
 
-def run_variant(name: str, reference, seen: set[int]) -> dict:
-    config = _config(reference)
-    _compiled(config.n_drones, seen)
+def run_variant(name: str, reference, seen: set, max_iterations: int | None = None) -> dict:
+    config = _config(reference, max_iterations)
+    _compiled(config.n_drones, max_iterations, seen)
     t0 = time.perf_counter()
     trajectories = filter_reference(reference, config)
     wall = time.perf_counter() - t0
     report = certify(trajectories, config, reference)
     kinds = collections.Counter(v.kind for v in report.violations)
     return {
-        "variant": name, "n_drones": config.n_drones, "show_s": float(reference.duration),
+        "variant": name, "max_iterations": config.filter.max_iterations,
+        "n_drones": config.n_drones, "show_s": float(reference.duration),
         "certified": report.safe, "violations": report.violation_count,
         "violations_listed_by_kind": dict(sorted(kinds.items())),
         "max_waypoint_error_m": round(report.max_waypoint_error_m, 4),
@@ -83,6 +93,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seeds", type=int, nargs="*", default=None, help="random-plan seeds")
     parser.add_argument("--move-times", type=float, nargs="*", default=[6.0, 8.0], help="random-plan move times, s")
     parser.add_argument("--no-swaps", action="store_true", help="skip the tight antipodal swaps")
+    parser.add_argument("--baseline-iterations", type=int, default=200,
+                        help="solver iteration cap of the baseline run (0: no baseline)")
     args = parser.parse_args(argv)
     seeds = args.seeds if args.seeds is not None else list(range(4 if args.quick else 8))
     out = {"bench": "safety_filter_dense_crossings", "jax_backend": jax.default_backend(),
@@ -96,16 +108,24 @@ def main(argv: list[str] | None = None) -> None:
         variants += [(f"swap n={n} d={d:g}m move={m:g}s",
                       lambda n=n, d=d, m=m: scenes.antipodal_swap(n, d / 2, SWAP_HEIGHT, m))
                      for n, d, m in SWAPS]
+    settings = [None] + ([args.baseline_iterations] if args.baseline_iterations else [])
     for name, make in variants:
-        out["results"].append(run_variant(name, make(), seen))
-        print(json.dumps(out["results"][-1]), file=sys.stderr, flush=True)
-    summary = {}
-    for family in ("random", "swap"):
-        rows = [r for r in out["results"] if r["variant"].startswith(family)]
-        if rows:
-            summary[family] = {"certified": sum(r["certified"] for r in rows), "of": len(rows),
-                               "filter_wall_s": round(sum(r["filter_wall_s"] for r in rows), 2)}
-    out["summary"] = summary
+        reference = make()
+        for max_iterations in settings:
+            out["results"].append(run_variant(name, reference, seen, max_iterations))
+            print(json.dumps(out["results"][-1]), file=sys.stderr, flush=True)
+    out["summary"] = {}
+    for label, max_iterations in (("default", None), ("baseline", args.baseline_iterations)):
+        if label == "baseline" and not max_iterations:
+            continue
+        cap = max_iterations or FilterSettings().max_iterations
+        summary = {"max_iterations": cap}
+        for family in ("random", "swap"):
+            rows = [r for r in out["results"] if r["variant"].startswith(family) and r["max_iterations"] == cap]
+            if rows:
+                summary[family] = {"certified": sum(r["certified"] for r in rows), "of": len(rows),
+                                   "filter_wall_s": round(sum(r["filter_wall_s"] for r in rows), 2)}
+        out["summary"][label] = summary
     print(json.dumps(out, indent=1))
 
 

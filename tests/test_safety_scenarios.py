@@ -80,16 +80,49 @@ def test_rotating_grid_of_50_is_certified_and_barely_changed():
     assert trajectories.converged.mean() > 0.99
 
 
-def _certified_or_honestly_late(reference) -> bool:
-    """Filter and certify a dense crossing; True if certified. A run that is not certified must be
-    unsafe only by late beats, each named (drone, beat time) and really missed by what it says."""
-    config = _config(reference.pos[:, 0])
+#: Random 20-drone waypoint plans with 6 s moves (the harder of the two move times that
+#: bench/crossings.py runs; it runs seeds 0–15 at 6 s and 8 s).
+RANDOM_PLAN_SEEDS = (0, 1, 2, 3, 4, 5)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", RANDOM_PLAN_SEEDS)
+def test_random_waypoint_plan_for_20_drones_is_certified(seed):
+    reference = scenes.shuffled_slots(20, n_moves=3, spacing=0.9, height=1.0, move_time=6.0, hold=1.0, seed=seed)
+    _, report = _filter_and_certify(reference, _config(reference.pos[:, 0]))
+    _assert_certified(report)
+
+
+#: Tight antipodal swaps: drones, diameter (m), move time (s). Six across 3 m in 4 s and ten
+#: across 4 m in 5 s need ~1.4–1.5 m/s on the straight line, before any detour.
+TIGHT_SWAPS = ((6, 3.0, 4.0), (10, 4.0, 5.0), (10, 4.0, 6.0), (10, 4.0, 8.0))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n, diameter, move_time", TIGHT_SWAPS)
+def test_tight_antipodal_swap_is_certified(n, diameter, move_time):
+    reference = scenes.antipodal_swap(n, diameter / 2, 1.2, move_time)
+    _, report = _filter_and_certify(reference, _config(reference.pos[:, 0]))
+    _assert_certified(report)
+
+
+def test_transition_between_two_formations_is_certified():
+    start = scenes.grid(20, 0.8, 1.2)
+    reference = scenes.transition(start, scenes.circle(20, 2.5, 1.2), move_time=6.0)
+    _, report = _filter_and_certify(reference, _config(start))
+    _assert_certified(report)
+
+
+def test_everyone_to_one_point_is_reported_unsafe_with_every_miss_named():
+    start = scenes.grid(8, 0.8, 1.2)
+    reference = scenes.transition(start, np.tile([0.0, 0.0, 1.2], (8, 1)), move_time=4.0)
+    config = _config(start)
     trajectories, report = _filter_and_certify(reference, config)
-    # Never wrong: whatever the plan asks, the drones stay apart.
+    assert not report.safe
+    assert not trajectories.converged.all() or trajectories.fallback.max() > 0
+    # Never wrong: whatever the plan asks, the drones stay apart, and the report says who
+    # missed the point, when, and by how much.
     assert report.min_scaled_distance >= 1.0
-    if report.safe:
-        _assert_certified(report)
-        return True
     assert {v.kind for v in report.violations} == {"waypoint"}, [v.message for v in report.violations]
     assert report.violation_count == len(report.violations) and report.max_waypoint_error_m > 0.1
     for miss in report.violations:
@@ -101,55 +134,8 @@ def _certified_or_honestly_late(reference) -> bool:
         flown = trajectories.pos[drone, int(round(miss.t_start * trajectories.rate_hz))]
         assert np.linalg.norm(flown - reference.waypoint_pos[drone, beat]) == pytest.approx(miss.value, abs=1e-6)
         assert miss.value > 0.1
-    return False
-
-
-#: Random 20-drone waypoint plans with 6 s moves (the harder of the two move times bench/crossings.py
-#: runs), and how many of them the filter gets certified (measured: 4 of 6; seeds 0 and 5 make
-#: beats late).
-RANDOM_PLAN_SEEDS = (0, 1, 2, 3, 4, 5)
-RANDOM_PLANS_CERTIFIED = 4
-
-
-@pytest.mark.slow
-def test_random_waypoint_plans_for_20_drones_are_certified_or_reported_late():
-    certified = [
-        _certified_or_honestly_late(scenes.shuffled_slots(20, n_moves=3, spacing=0.9, height=1.0, move_time=6.0,
-                                                          hold=1.0, seed=seed))
-        for seed in RANDOM_PLAN_SEEDS]
-    assert sum(certified) >= RANDOM_PLANS_CERTIFIED, certified
-
-
-#: Tight antipodal swaps (drones, diameter m, move time s) and how many get certified (measured: 2
-#: of 4; six drones across 3 m in 4 s and ten across 4 m in 5 s make some beats late).
-TIGHT_SWAPS = ((6, 3.0, 4.0), (10, 4.0, 5.0), (10, 4.0, 6.0), (10, 4.0, 8.0))
-TIGHT_SWAPS_CERTIFIED = 2
-
-
-@pytest.mark.slow
-def test_tight_antipodal_swaps_are_certified_or_reported_late():
-    certified = [_certified_or_honestly_late(scenes.antipodal_swap(n, diameter / 2, 1.2, move_time))
-                 for n, diameter, move_time in TIGHT_SWAPS]
-    assert sum(certified) >= TIGHT_SWAPS_CERTIFIED, certified
-
-
-def test_transition_between_two_formations_is_certified():
-    start = scenes.grid(20, 0.8, 1.2)
-    reference = scenes.transition(start, scenes.circle(20, 2.5, 1.2), move_time=6.0)
-    _, report = _filter_and_certify(reference, _config(start))
-    _assert_certified(report)
-
-
-def test_everyone_to_one_point_is_reported_unsafe():
-    start = scenes.grid(8, 0.8, 1.2)
-    reference = scenes.transition(start, np.tile([0.0, 0.0, 1.2], (8, 1)), move_time=4.0)
-    trajectories, report = _filter_and_certify(reference, _config(start))
-    assert not report.safe
-    kinds = {v.kind for v in report.violations}
-    assert "waypoint" in kinds  # it kept them apart and says who missed the point, and by how much
-    assert report.max_waypoint_error_m > 0.1
-    assert report.min_scaled_distance >= 1.0
-    assert not trajectories.converged.all() or trajectories.fallback.max() > 0
+    # Eight drones cannot share a point: at most one of them gets there.
+    assert len({v.drones[0] for v in report.violations}) >= 7
 
 
 def test_start_outside_the_arena_is_refused_with_a_clear_error():

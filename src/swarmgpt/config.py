@@ -105,7 +105,11 @@ class FilterSettings:
 
     rate_hz: float = 8.0  # MPC step rate, also the control rate of the reference
     horizon: int = 50  # steps per solve
-    max_iterations: int = 200
+    #: Per solve attempt. Most solves need < 50; a drone threading a crowd towards a beat needs
+    #: 400–800, and with 200 (DESIGN §6's "realistic cap") it fell back to hovering and missed
+    #: beats by up to 3 m (bench/crossings.py: 29 of 32 random plans certified at 200, 32 of 32
+    #: at 600).
+    max_iterations: int = 600
     max_neighbours: int = 10
     neighbour_factor: float = 1.5  # neighbours within this × envelope are constrained
 
@@ -367,4 +371,5 @@ thrust_max_g = 1.5    # ‖a + g‖ ≤ 1.5 g
 [filter]
 rate_hz = 8.0         # safety-filter steps per second
 horizon = 50          # steps looked ahead (6.25 s at 8 Hz)
+max_iterations = 600  # per solve; crowded crossings need 400–800
 '''
