@@ -54,7 +54,7 @@ def made_show(tmp_path_factory):
 
 def test_create_saves_a_certified_show(made_show):
     report = json.loads(run("check", str(made_show), "--json").stdout)
-    assert report["safe"] is True and report["violations"] == []
+    assert report["safe"] is True and report["violations"] == [] and report["filter_hints"] == []
     assert report["min_scaled_distance"] >= 1.0
     assert report["max_speed_mps"] <= 1.73 + 1e-6
     show = load_show(made_show)

@@ -243,3 +243,55 @@ def test_one_am_iteration_equals_a_dense_least_squares_solve():
             np.asarray(aux.collision[0, a]) - (ops["position"] @ off - nb) / theta[a], rho * weights.collision)
         eta, *_ = np.linalg.lstsq(np.concatenate(rows), np.concatenate(rhs), rcond=None)
         np.testing.assert_allclose(np.asarray(it1.eta[a]), eta, rtol=1e-7, atol=1e-8)
+
+
+# --- Fallbacks -----------------------------------------------------------------------------------
+
+def _hover_problem(settings, position, neighbour):
+    """A drone hovering at ``position`` (its previous plan: stay), asked to fly 30 m in x (too far
+    to be feasible: the speed limit binds) through the first waypoint slot, with one neighbour
+    hovering at ``neighbour``."""
+    K, W = settings.horizon, settings.max_waypoints
+    p = np.asarray(position, dtype=float)
+    wp_rows = np.zeros((W, K + 1))
+    wp_rows[0, K - 3] = 1.0
+    target = np.zeros((3, W))
+    target[:, 0] = p + [30.0, 0.0, 0.0]
+    return DroneProblem(
+        x0=jnp.asarray(np.stack([p, np.zeros(3)], axis=1)),
+        pin=jnp.asarray(np.stack([p, np.zeros(3), np.zeros(3)], axis=1)),
+        track=jnp.asarray(np.repeat((p + [30.0, 0.0, 0.0])[:, None], K, axis=1)),
+        wp_rows=jnp.asarray(wp_rows), wp_target=jnp.asarray(target),
+        wp_mask=jnp.asarray(np.arange(W) == 0), wp_soft=jnp.zeros(W),
+        nb_knots=jnp.asarray(np.repeat(np.asarray(neighbour, float)[None, :, None], K + 1, axis=2)),
+        nb_mask=jnp.asarray(np.array([True])),
+        warm=jnp.asarray(np.repeat(p[:, None], DEGREE + 1, axis=1)))
+
+
+def test_a_drone_that_finds_no_new_plan_keeps_its_previous_one():
+    """The other drones planned around a drone's previous plan, so an attempt that cannot improve
+    on it returns it (the warm start is the first "best iterate") rather than an unchecked one."""
+    import dataclasses
+
+    from swarmgpt.safety.filter import _solve_with_fallbacks
+    from swarmgpt.safety.solver import solve
+
+    start = np.array([[0.0, 0.0, 1.0], [0.0, 2.0, 1.0]])
+    settings = solver_settings(SwarmConfig(positions=start, arena=arena_for(start)))
+    data = type(build_horizon(settings))(*(jnp.asarray(a) for a in build_horizon(settings)))
+    problem = _hover_problem(settings, start[0], start[1])
+    # One iteration cannot reach the beat, nor pull towards it within the limits: the soft
+    # fallback returns the previous plan (the same polynomial, the hover it flies).
+    rushed = dataclasses.replace(settings, max_iterations=1)
+    result, level, _ = _solve_with_fallbacks(data, rushed, problem, problem.track)
+    assert int(level) == 1 and bool(result.converged)
+    np.testing.assert_allclose(np.asarray(result.zeta), np.asarray(problem.warm), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(result.knots), np.repeat(start[0][:, None], settings.horizon + 1, 1),
+                               atol=1e-9)
+    # Given the iterations, it leaves for the beat instead.
+    moving = solve(data, problem._replace(wp_mask=jnp.zeros(settings.max_waypoints, bool)), settings)
+    assert bool(moving.converged) and float(moving.knots[0, -1]) > start[0, 0] + 1.0
+    # A previous plan that a neighbour now sits on is not passed off as feasible.
+    blocked = _hover_problem(settings, start[0], start[0] + [0.1, 0.0, 0.0])
+    result, level, _ = _solve_with_fallbacks(data, rushed, blocked, blocked.track)
+    assert not bool(result.converged) and float(result.residuals[5]) > 1.0

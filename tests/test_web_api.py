@@ -65,7 +65,7 @@ def test_library_lists_opens_and_previews_a_show(client, saved):
     show = client.get("/api/shows/turn").json()
     assert show["current_version"] == 2 and show["n_drones"] == 3
     assert [v["version"] for v in show["versions"]] == [1, 2]
-    assert show["certificate"]["safe"] is True
+    assert show["certificate"]["safe"] is True and show["filter_hints"] == []
     preview = client.get("/api/shows/turn/preview").json()
     assert preview["format"] == "swarmgpt.preview/1" and preview["version"] == 2
     assert client.get("/api/shows/turn/preview?version=1").json()["version"] == 1

@@ -7,7 +7,7 @@ import json
 import os
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterator, Optional
+from typing import TYPE_CHECKING, Iterator, Optional, Sequence
 
 import typer
 from rich.console import Console
@@ -40,7 +40,8 @@ def stage_progress() -> Iterator:
         yield report
 
 
-def certificate_table(report: SafetyReport, title: str) -> Table:
+def certificate_table(report: SafetyReport, title: str, hints: Sequence[str] = ()) -> Table:
+    """The certificate's figures and violations, then the filter's ``hints`` about their causes."""
     table = Table(title=title, show_header=False)
     verdict = "[bold green]SAFE[/]" if report.safe else "[bold red]NOT SAFE[/]"
     table.add_row("verdict", verdict + f" (sampled at {report.sample_rate_hz:.0f} Hz)")
@@ -56,6 +57,8 @@ def certificate_table(report: SafetyReport, title: str) -> Table:
         table.add_row(f"[red]{violation.kind}[/]", violation.message)
     if len(report.violations) > 10:
         table.add_row("", f"… and {len(report.violations) - 10} more violations")
+    for hint in hints:
+        table.add_row("[yellow]hint[/]", hint)
     return table
 
 
@@ -77,7 +80,10 @@ def print_summary(show: Show, started: float, timings: dict[str, float]) -> None
     """The closing summary: song, beats, design, certificate figures and time spent."""
     version = show.current
     choreography = version.choreography
-    console.print(certificate_table(version.report, f"{show.folder} · version {version.number}"))
+    from swarmgpt.safety.hints import crowding_hints
+
+    hints = crowding_hints(version.trajectories, version.report, show.config)
+    console.print(certificate_table(version.report, f"{show.folder} · version {version.number}", hints))
     used = sorted({a.primitive for a in choreography.actions})
     design = (f"{len(choreography.actions)} actions ({', '.join(used)})" if choreography.actions
               else f"{len(choreography.waypoints)} waypoint rows")
@@ -174,12 +180,14 @@ def check(
 ) -> None:
     """Re-certify a saved show from its saved trajectories. Exit 0 when safe, 1 when not, 2 on bad input."""
     from swarmgpt import pipeline
+    from swarmgpt.safety.hints import crowding_hints
 
     show, report = pipeline.recertify(folder, version)
+    hints = crowding_hints(show.current.trajectories, report, show.config)
     if as_json:
-        typer.echo(json.dumps(report.to_dict()))
+        typer.echo(json.dumps({**report.to_dict(), "filter_hints": hints}))
     else:
-        Console().print(certificate_table(report, f"{folder} · version {show.current.number}"))
+        Console().print(certificate_table(report, f"{folder} · version {show.current.number}", hints))
     if not report.safe:
         raise typer.Exit(1)
 

@@ -75,8 +75,8 @@ class StepInputs(NamedTuple):
 
 class StepStats(NamedTuple):
     """Per-drone results of one step: applied reference u_k (N, 3, 2); next flown position
-    (N, 3); iterations, converged, score, fallback, each (N,); residuals per family relative to
-    tolerance (N, 6) (order of solver.SolveResult.residuals)."""
+    (N, 3); iterations, converged, score, fallback, crowded (see :func:`select_neighbours`), each
+    (N,); residuals per family relative to tolerance (N, 6) (order of solver.SolveResult.residuals)."""
 
     applied: jax.Array
     position: jax.Array
@@ -84,6 +84,7 @@ class StepStats(NamedTuple):
     converged: jax.Array
     score: jax.Array
     fallback: jax.Array
+    crowded: jax.Array
     residuals: jax.Array
 
 
@@ -105,7 +106,8 @@ def initial_state(data: HorizonData, positions: np.ndarray, first_track: np.ndar
     return FilterState(*(jnp.asarray(a) for a in (x, pin, warm, plans)))
 
 
-def select_neighbours(plans: jax.Array, track: jax.Array, settings: SolverSettings) -> tuple[jax.Array, jax.Array]:
+def select_neighbours(plans: jax.Array, track: jax.Array,
+                      settings: SolverSettings) -> tuple[jax.Array, jax.Array, jax.Array]:
     """The nearest drones within ``neighbour_factor`` (Θ′-scaled), at most ``max_neighbours``.
 
     Two drones are near when their predictions or their references come close anywhere in the
@@ -116,7 +118,8 @@ def select_neighbours(plans: jax.Array, track: jax.Array, settings: SolverSettin
         track: reference at knots 1 … K, shape (N, 3, K), m.
 
     Returns:
-        index (N, M) and mask (N, M) with M = min(max_neighbours, N − 1) (at least 1).
+        index (N, M) and mask (N, M) with M = min(max_neighbours, N − 1) (at least 1), and
+        crowded (N,): more drones were near than there are slots, so some went unconstrained.
     """
     n = plans.shape[0]
     theta = jnp.asarray(settings.theta)
@@ -132,7 +135,8 @@ def select_neighbours(plans: jax.Array, track: jax.Array, settings: SolverSettin
     min_d2 = jnp.where(jnp.eye(n, dtype=bool), jnp.inf, min_d2)
     m = max(1, min(settings.max_neighbours, n - 1))
     neg, index = jax.lax.top_k(-min_d2, m)
-    return index, -neg < settings.neighbour_factor**2
+    near = min_d2 < settings.neighbour_factor**2
+    return index, -neg < settings.neighbour_factor**2, jnp.sum(near, axis=1) > m
 
 
 def _attempt(data: HorizonData, settings: SolverSettings, problem: DroneProblem, slow, level) -> SolveResult:
@@ -174,7 +178,7 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
 def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
                 inputs: StepInputs) -> tuple[FilterState, StepStats]:
     """One control step for the whole swarm (pure; jit with ``settings`` static)."""
-    index, mask = select_neighbours(state.plans, inputs.track, settings)
+    index, mask, crowded = select_neighbours(state.plans, inputs.track, settings)
 
     def one_drone(plans, r):
         problem = DroneProblem(
@@ -199,7 +203,7 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
         warm=jnp.einsum("zy,nay->naz", data.shift, zeta),
         plans=shifted)
     stats = StepStats(applied=applied, position=x_next[:, :, 0], iterations=spent,
-                      converged=converged, score=score, fallback=level, residuals=residuals)
+                      converged=converged, score=score, fallback=level, crowded=crowded, residuals=residuals)
     return next_state, stats
 
 
@@ -316,13 +320,14 @@ def filter_reference(reference: Reference, config: SwarmConfig, progress: Progre
     converged = np.empty((n_steps, n), dtype=bool)
     residual = np.empty((n_steps, n))
     fallback = np.empty((n_steps, n), dtype=int)
+    crowded = np.empty((n_steps, n), dtype=bool)
     for k in range(n_steps):
         state, stats = _filter_step_jit(data, settings, state, inputs_at(k))
         stats = jax.device_get(stats)
         knots[:, k + 1] = stats.position
         applied[:, k] = stats.applied
-        iterations[k], converged[k], residual[k], fallback[k] = (
-            stats.iterations, stats.converged, stats.score, stats.fallback)
+        iterations[k], converged[k], residual[k], fallback[k], crowded[k] = (
+            stats.iterations, stats.converged, stats.score, stats.fallback, stats.crowded)
         if progress is not None:
             progress(k + 1, n_steps)
 
@@ -336,4 +341,4 @@ def filter_reference(reference: Reference, config: SwarmConfig, progress: Progre
         rate_hz=rate, t=np.arange(pos.shape[1]) / rate, pos=pos, vel=vel, acc=acc,
         control_rate_hz=float(config.filter.rate_hz),
         ref_pos=applied[:, :, :, 0].copy(), ref_vel=applied[:, :, :, 1].copy(),
-        iterations=iterations, converged=converged, residual=residual, fallback=fallback)
+        iterations=iterations, converged=converged, residual=residual, fallback=fallback, crowded=crowded)

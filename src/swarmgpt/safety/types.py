@@ -34,6 +34,9 @@ class Trajectories:
             tolerance, shape (S, n_drones) (≤ 1 when converged).
         fallback: which fallback (0 none, 1 soft waypoints, 2 slow down, 3 hold) each solve
             used, shape (S, n_drones), int.
+        crowded: where more drones were near a drone than the filter constrains
+            (``[filter] max_neighbours``), shape (S, n_drones), bool; None for trajectories
+            saved before it was recorded.
     """
 
     rate_hz: float
@@ -48,6 +51,7 @@ class Trajectories:
     converged: np.ndarray
     residual: np.ndarray
     fallback: np.ndarray
+    crowded: np.ndarray | None = None
 
     @property
     def n_drones(self) -> int:
@@ -55,11 +59,12 @@ class Trajectories:
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The fields as a dict of arrays, for ``np.savez`` (``trajectories.npz``)."""
-        return {f.name: np.asarray(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        return {f.name: np.asarray(getattr(self, f.name)) for f in dataclasses.fields(self)
+                if getattr(self, f.name) is not None}
 
     @classmethod
     def from_arrays(cls, arrays: Any) -> "Trajectories":
-        data = {f.name: np.asarray(arrays[f.name]) for f in dataclasses.fields(cls)}
+        data = {f.name: np.asarray(arrays[f.name]) for f in dataclasses.fields(cls) if f.name in arrays}
         data["rate_hz"] = float(data["rate_hz"])
         data["control_rate_hz"] = float(data["control_rate_hz"])
         return cls(**data)

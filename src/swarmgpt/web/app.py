@@ -29,6 +29,7 @@ from pydantic import BaseModel, Field
 from swarmgpt import __version__, export, music, pipeline
 from swarmgpt.config import SwarmConfig, config_from_dict, load_config
 from swarmgpt.errors import SwarmGPTError
+from swarmgpt.safety.hints import crowding_hints
 from swarmgpt.show import Show, load_show, select_version
 from swarmgpt.web.jobs import Job, JobManager
 from swarmgpt.web.library import (AUDIO_TYPES, DEFAULT_MAX_UPLOAD_BYTES, ConflictError, Library,
@@ -115,6 +116,7 @@ def show_summary(name: str, folder: Path, busy: Job | None) -> dict[str, Any]:
             "n_drones": show.config.n_drones, "current_version": show.current.number,
             "versions": list(show.versions), "conversation": list(show.conversation),
             "certificate": show.current.report.to_dict(),
+            "filter_hints": crowding_hints(show.current.trajectories, show.current.report, show.config),
             "busy": busy.summary() if busy else None}
 
 

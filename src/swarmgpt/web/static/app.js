@@ -166,7 +166,7 @@ async function loadShowPanels(name) {
       el('span', { className: v.safe ? 'safe' : 'unsafe', textContent: v.safe ? '✔' : '✘' }),
       el('span', { className: 'note', textContent: v.note, title: v.note }), open);
   }));
-  showCertificate(show.certificate);
+  showCertificate(show.certificate, show.filter_hints);
   await loadDownloads(name);
   return show;
 }
@@ -208,7 +208,7 @@ function messageItem(message) {
   return el('li', { className: message.role }, el('span', { className: 'role', textContent: message.role }), body);
 }
 
-function showCertificate(c) {
+function showCertificate(c, hints = []) {
   $('certificate-panel').hidden = false;
   const badge = $('badge');
   badge.hidden = false;
@@ -226,7 +226,8 @@ function showCertificate(c) {
   ];
   const table = el('table', {}, ...rows.map(([k, v]) => el('tr', {}, el('td', { textContent: k }), el('td', { textContent: v }))));
   const violations = c.violations.slice(0, 8).map((v) => el('div', { className: 'violation', textContent: v.message }));
-  $('certificate').replaceChildren(table, ...violations);
+  const notes = hints.map((h) => el('div', { className: 'hint', textContent: `hint: ${h}` }));
+  $('certificate').replaceChildren(table, ...violations, ...notes);
 }
 
 async function openShow(name) {
