@@ -16,6 +16,10 @@ the summary compares the two side by side.
     python bench/crossings.py --quick      # seeds 0–3
     python bench/crossings.py --seeds 2 5 --move-times 6   # a subset
     python bench/crossings.py --baseline-iterations 0      # no baseline
+    python bench/crossings.py --crowds --seeds --no-swaps --baseline-iterations 0   # crowds only
+
+With ``--crowds`` it also runs swaps of 16 and 20 drones through one point, beyond the default
+neighbour limit of 10, as configured and with every other drone a neighbour (``all_neighbours``).
 """
 
 from __future__ import annotations
@@ -33,44 +37,50 @@ os.environ.setdefault("SCIPY_ARRAY_API", "1")
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from swarmgpt.config import FilterSettings, SwarmConfig, arena_for  # noqa: E402
+from swarmgpt.config import SwarmConfig, arena_for  # noqa: E402
 from swarmgpt.safety import certify, filter_reference  # noqa: E402
 from swarmgpt.safety import scenes  # noqa: E402
+from swarmgpt.safety.hints import crowding_hints  # noqa: E402
 
 N_RANDOM = 20
 #: (drones, diameter m, move time s) of the tight antipodal swaps.
 SWAPS = ((6, 3.0, 4.0), (10, 4.0, 5.0), (10, 4.0, 6.0), (10, 4.0, 8.0))
 SWAP_HEIGHT = 1.2  # m
+#: (drones, diameter m, move time s) of crowd swaps: more drones through one point than the
+#: default neighbour limit (10), run as configured and with every other drone a neighbour.
+CROWDS = ((16, 4.0, 6.0), (20, 5.0, 8.0))
 
 
-def _config(reference, max_iterations: int | None = None) -> SwarmConfig:
+def _config(reference, **filter_overrides) -> SwarmConfig:
+    """The grown-arena configuration for ``reference``, with ``[filter]`` settings overridden."""
     start = np.asarray(reference.pos[:, 0], dtype=float)
     config = SwarmConfig(positions=start, arena=arena_for(start))
-    if max_iterations:
-        config = dataclasses.replace(config, filter=dataclasses.replace(config.filter, max_iterations=max_iterations))
-    return config
+    return dataclasses.replace(config, filter=dataclasses.replace(config.filter, **filter_overrides))
 
 
-def _compiled(n: int, max_iterations: int | None, seen: set) -> None:
+def _compiled(n: int, overrides: dict, seen: set) -> None:
     """Compile the filter for ``n`` drones once per setting, on a 1 s hover, so wall times exclude it."""
-    if (n, max_iterations) in seen:
+    key = (n, tuple(sorted(overrides.items())))
+    if key in seen:
         return
     start = scenes.grid(n, 0.9, 1.0)
     hover = scenes.reference_from_waypoints(np.array([0.0, 1.0]), np.stack([start, start], axis=1))
-    filter_reference(hover, _config(hover, max_iterations))
-    seen.add((n, max_iterations))
+    filter_reference(hover, _config(hover, **overrides))
+    seen.add(key)
 
 
-def run_variant(name: str, reference, seen: set, max_iterations: int | None = None) -> dict:
-    config = _config(reference, max_iterations)
-    _compiled(config.n_drones, max_iterations, seen)
+def run_variant(name: str, reference, seen: set, label: str = "default", **overrides) -> dict:
+    """Filter and certify ``reference`` with the ``[filter]`` ``overrides``; one JSON row."""
+    config = _config(reference, **overrides)
+    _compiled(config.n_drones, overrides, seen)
     t0 = time.perf_counter()
     trajectories = filter_reference(reference, config)
     wall = time.perf_counter() - t0
     report = certify(trajectories, config, reference)
     kinds = collections.Counter(v.kind for v in report.violations)
     return {
-        "variant": name, "max_iterations": config.filter.max_iterations,
+        "variant": name, "settings": label, "max_iterations": config.filter.max_iterations,
+        "max_neighbours": config.filter.max_neighbours,
         "n_drones": config.n_drones, "show_s": float(reference.duration),
         "certified": report.safe, "violations": report.violation_count,
         "violations_listed_by_kind": dict(sorted(kinds.items())),
@@ -84,6 +94,8 @@ def run_variant(name: str, reference, seen: set, max_iterations: int | None = No
         "iterations_mean": round(float(trajectories.iterations.mean()), 2),
         "filter_wall_s": round(wall, 3),
         "per_drone_step_ms": round(1e3 * wall / (trajectories.iterations.size), 4),
+        "crowded_rate": round(float(trajectories.crowded.mean()), 4),
+        "crowding_hints": len(crowding_hints(trajectories, report, config)),
     }
 
 
@@ -95,11 +107,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--no-swaps", action="store_true", help="skip the tight antipodal swaps")
     parser.add_argument("--baseline-iterations", type=int, default=200,
                         help="solver iteration cap of the baseline run (0: no baseline)")
+    parser.add_argument("--crowds", action="store_true",
+                        help="also the crowd swaps (16 and 20 drones), with the default and with all neighbours")
     args = parser.parse_args(argv)
     seeds = args.seeds if args.seeds is not None else list(range(4 if args.quick else 8))
     out = {"bench": "safety_filter_dense_crossings", "jax_backend": jax.default_backend(),
            "cpu_count": os.cpu_count(), "results": []}
-    seen: set[int] = set()
+    seen: set = set()
     variants = [(f"random seed={s} move={m:g}s",
                  lambda s=s, m=m: scenes.shuffled_slots(N_RANDOM, n_moves=3, spacing=0.9, height=1.0,
                                                         move_time=m, hold=1.0, seed=s))
@@ -108,24 +122,27 @@ def main(argv: list[str] | None = None) -> None:
         variants += [(f"swap n={n} d={d:g}m move={m:g}s",
                       lambda n=n, d=d, m=m: scenes.antipodal_swap(n, d / 2, SWAP_HEIGHT, m))
                      for n, d, m in SWAPS]
-    settings = [None] + ([args.baseline_iterations] if args.baseline_iterations else [])
-    for name, make in variants:
+    baseline = [("baseline", {"max_iterations": args.baseline_iterations})] if args.baseline_iterations else []
+    runs = [(name, make, [("default", {})] + baseline) for name, make in variants]
+    if args.crowds:
+        runs += [(f"crowd n={n} d={d:g}m move={m:g}s",
+                  lambda n=n, d=d, m=m: scenes.antipodal_swap(n, d / 2, SWAP_HEIGHT, m),
+                  [("default", {}), ("all_neighbours", {"max_neighbours": n - 1})])
+                 for n, d, m in CROWDS]
+    for name, make, settings in runs:
         reference = make()
-        for max_iterations in settings:
-            out["results"].append(run_variant(name, reference, seen, max_iterations))
+        for label, overrides in settings:
+            out["results"].append(run_variant(name, reference, seen, label, **overrides))
             print(json.dumps(out["results"][-1]), file=sys.stderr, flush=True)
     out["summary"] = {}
-    for label, max_iterations in (("default", None), ("baseline", args.baseline_iterations)):
-        if label == "baseline" and not max_iterations:
-            continue
-        cap = max_iterations or FilterSettings().max_iterations
-        summary = {"max_iterations": cap}
-        for family in ("random", "swap"):
-            rows = [r for r in out["results"] if r["variant"].startswith(family) and r["max_iterations"] == cap]
-            if rows:
-                summary[family] = {"certified": sum(r["certified"] for r in rows), "of": len(rows),
-                                   "filter_wall_s": round(sum(r["filter_wall_s"] for r in rows), 2)}
-        out["summary"][label] = summary
+    for row in out["results"]:
+        family = row["variant"].split()[0]
+        entry = out["summary"].setdefault(row["settings"], {}).setdefault(
+            family, {"certified": 0, "of": 0, "collisions_listed": 0, "filter_wall_s": 0.0})
+        entry["certified"] += row["certified"]
+        entry["of"] += 1
+        entry["collisions_listed"] += row["violations_listed_by_kind"].get("collision", 0)
+        entry["filter_wall_s"] = round(entry["filter_wall_s"] + row["filter_wall_s"], 2)
     print(json.dumps(out, indent=1))
 
 

@@ -80,6 +80,38 @@ def test_rotating_grid_of_50_is_certified_and_barely_changed():
     assert trajectories.converged.mean() > 0.99
 
 
+def _assert_only_named_beat_misses(reference, trajectories, report):
+    """Never wrong: the drones stay apart and within every limit; what is left are late beats,
+    each named (drone, beat, time) and missed by exactly what was flown."""
+    assert report.min_scaled_distance >= 1.0
+    assert {v.kind for v in report.violations} <= {"waypoint"}, [v.message for v in report.violations]
+    assert report.violation_count == len(report.violations)
+    for miss in report.violations:
+        (drone,) = miss.drones
+        beat = int(np.flatnonzero(np.isclose(reference.waypoint_times, miss.t_start))[0])
+        assert reference.waypoint_mask[drone, beat] and miss.t_end == miss.t_start
+        assert f"drone {drone} misses beat {beat} at {miss.t_start:.2f} s" in miss.message
+        flown = trajectories.pos[drone, int(round(miss.t_start * trajectories.rate_hz))]
+        assert np.linalg.norm(flown - reference.waypoint_pos[drone, beat]) == pytest.approx(miss.value, abs=1e-6)
+        assert miss.value > 0.1
+
+
+#: The largest beat miss a dense crossing may show. Here every one below is certified (and
+#: bench/crossings.py certifies 32 of 32 random plans and 4 of 4 tight swaps), but the outcome of
+#: a crowded crossing is chaotic in float round-off: with the references perturbed by 1e-9 m,
+#: 38 of 40 runs were certified and the other two missed one beat by 12 cm. So a different CPU
+#: or XLA build may see such a near miss; the 2–3 m misses of a drone stuck behind others (the
+#: filter before its iteration cap was raised) must not come back.
+NEAR_MISS_M = 0.3
+
+
+def _assert_certified_or_nearly(reference):
+    trajectories, report = _filter_and_certify(reference, _config(reference.pos[:, 0]))
+    _assert_only_named_beat_misses(reference, trajectories, report)
+    assert report.max_waypoint_error_m <= NEAR_MISS_M, [v.message for v in report.violations]
+    assert trajectories.converged.mean() > 0.97
+
+
 #: Random 20-drone waypoint plans with 6 s moves (the harder of the two move times that
 #: bench/crossings.py runs; it runs seeds 0–15 at 6 s and 8 s).
 RANDOM_PLAN_SEEDS = (0, 1, 2, 3, 4, 5)
@@ -87,10 +119,9 @@ RANDOM_PLAN_SEEDS = (0, 1, 2, 3, 4, 5)
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", RANDOM_PLAN_SEEDS)
-def test_random_waypoint_plan_for_20_drones_is_certified(seed):
-    reference = scenes.shuffled_slots(20, n_moves=3, spacing=0.9, height=1.0, move_time=6.0, hold=1.0, seed=seed)
-    _, report = _filter_and_certify(reference, _config(reference.pos[:, 0]))
-    _assert_certified(report)
+def test_random_waypoint_plan_for_20_drones_is_certified_or_nearly(seed):
+    _assert_certified_or_nearly(
+        scenes.shuffled_slots(20, n_moves=3, spacing=0.9, height=1.0, move_time=6.0, hold=1.0, seed=seed))
 
 
 #: Tight antipodal swaps: drones, diameter (m), move time (s). Six across 3 m in 4 s and ten
@@ -100,10 +131,8 @@ TIGHT_SWAPS = ((6, 3.0, 4.0), (10, 4.0, 5.0), (10, 4.0, 6.0), (10, 4.0, 8.0))
 
 @pytest.mark.slow
 @pytest.mark.parametrize("n, diameter, move_time", TIGHT_SWAPS)
-def test_tight_antipodal_swap_is_certified(n, diameter, move_time):
-    reference = scenes.antipodal_swap(n, diameter / 2, 1.2, move_time)
-    _, report = _filter_and_certify(reference, _config(reference.pos[:, 0]))
-    _assert_certified(report)
+def test_tight_antipodal_swap_is_certified_or_nearly(n, diameter, move_time):
+    _assert_certified_or_nearly(scenes.antipodal_swap(n, diameter / 2, 1.2, move_time))
 
 
 def test_transition_between_two_formations_is_certified():
@@ -120,20 +149,8 @@ def test_everyone_to_one_point_is_reported_unsafe_with_every_miss_named():
     trajectories, report = _filter_and_certify(reference, config)
     assert not report.safe
     assert not trajectories.converged.all() or trajectories.fallback.max() > 0
-    # Never wrong: whatever the plan asks, the drones stay apart, and the report says who
-    # missed the point, when, and by how much.
-    assert report.min_scaled_distance >= 1.0
-    assert {v.kind for v in report.violations} == {"waypoint"}, [v.message for v in report.violations]
-    assert report.violation_count == len(report.violations) and report.max_waypoint_error_m > 0.1
-    for miss in report.violations:
-        (drone,) = miss.drones
-        beat = int(np.flatnonzero(np.isclose(reference.waypoint_times, miss.t_start))[0])
-        assert reference.waypoint_mask[drone, beat] and miss.t_end == miss.t_start
-        assert f"drone {drone} misses beat {beat} at {miss.t_start:.2f} s" in miss.message
-        # The miss is what was flown: the trajectory's own sample at the beat.
-        flown = trajectories.pos[drone, int(round(miss.t_start * trajectories.rate_hz))]
-        assert np.linalg.norm(flown - reference.waypoint_pos[drone, beat]) == pytest.approx(miss.value, abs=1e-6)
-        assert miss.value > 0.1
+    # It kept them apart and says who missed the point, when, and by how much.
+    _assert_only_named_beat_misses(reference, trajectories, report)
     # Eight drones cannot share a point: at most one of them gets there.
     assert len({v.drones[0] for v in report.violations}) >= 7
 
