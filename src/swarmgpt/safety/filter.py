@@ -135,8 +135,8 @@ def select_neighbours(plans: jax.Array, track: jax.Array,
     min_d2 = jnp.where(jnp.eye(n, dtype=bool), jnp.inf, min_d2)
     m = max(1, min(settings.max_neighbours, n - 1))
     neg, index = jax.lax.top_k(-min_d2, m)
-    near = min_d2 < settings.neighbour_factor**2
-    return index, -neg < settings.neighbour_factor**2, jnp.sum(near, axis=1) > m
+    near2 = settings.neighbour_factor**2
+    return index, -neg < near2, jnp.sum(min_d2 < near2, axis=1) > m
 
 
 def _attempt(data: HorizonData, settings: SolverSettings, problem: DroneProblem, slow, level) -> SolveResult:
