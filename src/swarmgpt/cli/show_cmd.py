@@ -175,7 +175,9 @@ def history(
 
 def check(
     folder: Path = typer.Argument(..., help="A show folder written by `swarmgpt create`."),
-    as_json: bool = typer.Option(False, "--json", help="Print the certificate as one JSON object."),
+    as_json: bool = typer.Option(
+        False, "--json", help="Print the certificate as one JSON object, with `filter_hints`: the filter's "
+                              "own account of why drones collided, where it has one."),
     version: Optional[int] = typer.Option(None, "--version", help="Check this version instead of the current one."),
 ) -> None:
     """Re-certify a saved show from its saved trajectories. Exit 0 when safe, 1 when not, 2 on bad input."""
