@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import dataclasses
 import json
 import os
 import sys
@@ -54,8 +53,7 @@ CROWDS = ((16, 4.0, 6.0), (20, 5.0, 8.0))
 def _config(reference, **filter_overrides) -> SwarmConfig:
     """The grown-arena configuration for ``reference``, with ``[filter]`` settings overridden."""
     start = np.asarray(reference.pos[:, 0], dtype=float)
-    config = SwarmConfig(positions=start, arena=arena_for(start))
-    return dataclasses.replace(config, filter=dataclasses.replace(config.filter, **filter_overrides))
+    return SwarmConfig(positions=start, arena=arena_for(start)).with_filter(**filter_overrides)
 
 
 def _compiled(n: int, overrides: dict, seen: set) -> None:

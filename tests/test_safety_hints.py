@@ -12,8 +12,7 @@ from swarmgpt.safety.types import SafetyReport, Violation
 
 
 def _config(start, max_neighbours):
-    config = SwarmConfig(positions=start, arena=arena_for(start))
-    return dataclasses.replace(config, filter=dataclasses.replace(config.filter, max_neighbours=max_neighbours))
+    return SwarmConfig(positions=start, arena=arena_for(start)).with_filter(max_neighbours=max_neighbours)
 
 
 def test_the_filter_records_where_more_drones_were_near_than_it_constrains():

@@ -1,7 +1,6 @@
 """Scenario tests: the real filter on crossing, dense and impossible scenes, each judged by the
 independent certificate (never by the solver's own flags)."""
 
-import dataclasses
 
 import numpy as np
 import pytest
@@ -166,7 +165,7 @@ def test_start_outside_the_arena_is_refused_with_a_clear_error():
 def test_a_control_rate_the_model_was_not_identified_at_is_refused():
     start = scenes.grid(2, 0.8, 1.0)
     config = _config(start)
-    config = dataclasses.replace(config, filter=dataclasses.replace(config.filter, rate_hz=10.0))
+    config = config.with_filter(rate_hz=10.0)
     reference = scenes.reference_from_waypoints(np.array([0.0, 2.0]), np.stack([start, start], axis=1))
     with pytest.raises(ConfigError, match="rate_hz = 10.0.*8 Hz"):
         filter_reference(reference, config)

@@ -145,6 +145,10 @@ class SwarmConfig:
         """Pairwise separation scale Θ = 2·radii, shape (3,): safe iff ‖(p_i−p_j)/Θ‖ ≥ 1."""
         return 2.0 * np.asarray(self.radii, dtype=float)
 
+    def with_filter(self, **settings: Any) -> "SwarmConfig":
+        """This config with some ``[filter]`` settings changed (``FilterSettings`` field names)."""
+        return dataclasses.replace(self, filter=dataclasses.replace(self.filter, **settings))
+
     def to_dict(self) -> dict[str, Any]:
         """A TOML/JSON-ready dict that :func:`config_from_dict` reads back to an equal config."""
         return {

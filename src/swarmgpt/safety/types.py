@@ -64,7 +64,9 @@ class Trajectories:
 
     @classmethod
     def from_arrays(cls, arrays: Any) -> "Trajectories":
-        data = {f.name: np.asarray(arrays[f.name]) for f in dataclasses.fields(cls) if f.name in arrays}
+        # Optional fields (recorded by later versions) may be absent; required ones may not.
+        data = {f.name: np.asarray(arrays[f.name]) for f in dataclasses.fields(cls)
+                if f.name in arrays or f.default is dataclasses.MISSING}
         data["rate_hz"] = float(data["rate_hz"])
         data["control_rate_hz"] = float(data["control_rate_hz"])
         return cls(**data)
