@@ -8,7 +8,9 @@ from swarmgpt.errors import ConfigError
 def test_defaults_are_crazyflie_and_fit_the_arena():
     cfg = load_config()
     assert cfg.n_drones == 10
-    assert cfg.radii == (0.25, 0.25, 0.6)
+    # The separation the paper flew: 0.25 m side by side, 0.6 m one above the other.
+    assert cfg.radii == (0.125, 0.125, 0.3)
+    np.testing.assert_allclose(cfg.theta, [0.25, 0.25, 0.6])
     assert cfg.limits.v_max == pytest.approx(1.73)
     assert np.all(cfg.positions >= cfg.arena.lo) and np.all(cfg.positions <= cfg.arena.hi)
 
@@ -39,7 +41,9 @@ def test_grid_layout_keeps_spacing():
 
 
 @pytest.mark.parametrize("data, message", [
-    ({"swarm": {"positions": [[0, 0, 1], [0.3, 0, 1]]}}, "drones 0 and 1 start 0.300 m apart"),
+    ({"swarm": {"positions": [[0, 0, 1], [0.2, 0, 1]]}}, "drones 0 and 1 start 0.200 m apart"),
+    ({"swarm": {"positions": [[0, 0, 1], [0, 0, 1.5]]}}, "drones 0 and 1 start 0.500 m apart"),
+    ({"envelope": {"radii": [0.1, 0.1, 0.3], "pairwise": [0.2, 0.2, 0.6]}}, "gives both radii and pairwise"),
     ({"swarm": {"positions": [[9, 0, 1]]}, "arena": {"min": [-3, -3, 0.1], "max": [3, 3, 2.5]}},
      "drone 0 starts at [9.0, 0.0, 1.0], outside the arena"),
     ({"swarm": {"drones": 0}}, "need at least one drone"),
@@ -73,3 +77,23 @@ def test_round_trip_through_dict_is_exact():
     again = config_from_dict(cfg.to_dict())
     assert again == cfg
     np.testing.assert_array_equal(again.positions, cfg.positions)
+
+
+def test_a_pairwise_envelope_is_twice_the_radii():
+    cfg = config_from_dict({"envelope": {"pairwise": [0.25, 0.25, 0.6]}})
+    assert cfg.radii == (0.125, 0.125, 0.3)
+
+
+def test_drones_with_a_config_keeps_its_positions_or_says_both_numbers(tmp_path):
+    path = tmp_path / "swarm.toml"
+    path.write_text("[swarm]\npositions = [[0, 0, 1], [1, 0, 1], [0, 1, 1]]\n")
+    same = load_config(path, drones=3)
+    np.testing.assert_array_equal(same.positions, [[0, 0, 1], [1, 0, 1], [0, 1, 1]])
+    with pytest.raises(ConfigError) as err:
+        load_config(path, drones=8)
+    assert "--drones 8" in str(err.value) and "lists 3 positions" in str(err.value)
+    path.write_text("[swarm]\ndrones = 4\n")
+    with pytest.raises(ConfigError, match="--drones 5 but .* sets swarm.drones = 4"):
+        load_config(path, drones=5)
+    path.write_text("[limits]\nv_max = 1.0\n")  # no size in the file: --drones decides
+    assert load_config(path, drones=6).n_drones == 6

@@ -7,15 +7,20 @@ import pytest
 
 from swarmgpt.config import GRAVITY, Arena, SwarmConfig
 from swarmgpt.motion.types import Reference
-from swarmgpt.safety import SafetyInputError, Trajectories, certify
+from swarmgpt.safety import SafetyInputError, SafetyReport, Trajectories, certify
 from swarmgpt.safety.certify import _pair_sweep
 
 ARENA = Arena((-5.0, -5.0, 0.1), (5.0, 5.0, 3.0))
 RATE = 100.0
 
 
+#: The margins below are worked out for this envelope (Θ = 0.5, 0.5, 1.2 m).
+RADII = (0.25, 0.25, 0.6)
+
+
 def _config(n):
-    return SwarmConfig(positions=np.column_stack([np.arange(n) * 1.0, np.zeros(n), np.ones(n)]), arena=ARENA)
+    return SwarmConfig(positions=np.column_stack([np.arange(n) * 1.0, np.zeros(n), np.ones(n)]), arena=ARENA,
+                       radii=RADII)
 
 
 def _trajectories(pos, rate=RATE):
@@ -110,7 +115,22 @@ def test_waypoints_and_deviation_against_the_reference():
     assert [(v.t_start, round(v.value, 6)) for v in misses] == [(2.0, 0.5)]
     assert "beat 8" in misses[0].message
     assert report.mean_deviation_m == pytest.approx(np.mean(0.5 * np.arange(17) / 8.0))
-    assert not report.safe
+    # Two verdicts: a missed beat is not a danger; the show is safe to fly but off the beat.
+    assert report.safe and not report.on_beat and not report.certified
+    assert report.counts == {"waypoint": 1} and report.beat_misses == tuple(misses)
+    assert report.verdict() == "SAFE, 1 beat missed"
+
+
+def test_old_certificates_keep_their_strict_verdict():
+    """A certificate written before the two verdicts: its 'safe' covered the beats too."""
+    old = {"safe": False, "sample_rate_hz": 100.0, "min_scaled_distance": 2.0, "min_distance_m": 1.0,
+           "max_speed_mps": 0.5, "max_acceleration_mps2": 1.0, "min_thrust_mps2": 9.0,
+           "max_thrust_mps2": 10.0, "arena_overshoot_m": 0.0, "max_waypoint_error_m": 0.5,
+           "mean_deviation_m": 0.1, "violation_count": 1,
+           "violations": [{"kind": "waypoint", "drones": [0], "t_start": 2.0, "t_end": 2.0,
+                           "value": 0.5, "limit": 0.1, "message": "drone 0 misses beat 8"}]}
+    report = SafetyReport.from_dict(old)
+    assert not report.safe and not report.on_beat and report.counts == {"waypoint": 1}
 
 
 def test_coarse_trajectories_are_resampled_to_100_hz():

@@ -12,7 +12,8 @@ A config is read from TOML::
     min = [-3.0, -3.0, 0.1]                          # omit the table: it grows with the swarm
     max = [3.0, 3.0, 2.5]
     [envelope]
-    radii = [0.25, 0.25, 0.6]                        # collision/downwash ellipsoid semi-axes
+    radii = [0.125, 0.125, 0.3]                      # per-drone semi-axes: 0.25 m apart side by
+                                                     # side, 0.6 m one above the other
     [limits]
     v_max = 1.73
     a_max = 7.0
@@ -37,8 +38,10 @@ from swarmgpt.errors import ConfigError
 
 GRAVITY = 9.81  # m/s²
 
-#: Crazyflie 2.1 defaults (DESIGN §6).
-DEFAULT_RADII = (0.25, 0.25, 0.6)
+#: Crazyflie 2.1 defaults (DESIGN §6). Each drone owns an ellipsoid of these semi-axes, so two
+#: centres keep ≥ 0.25 m side by side and ≥ 0.6 m one above the other: the separation the paper
+#: flew on real Crazyflies (its code's *pairwise* envelope 0.25/0.25/0.6 is twice these).
+DEFAULT_RADII = (0.125, 0.125, 0.3)
 DEFAULT_V_MAX = 1.73
 DEFAULT_A_MAX = 7.0
 DEFAULT_THRUST_MIN_G = 0.3
@@ -121,9 +124,11 @@ class SwarmConfig:
     Attributes:
         positions: start positions, shape (n_drones, 3), m.
         arena: the box the drones must stay in.
-        radii: semi-axes of the collision/downwash ellipsoid, (rx, ry, rz), m. Two drones i, j
-            are separated when ‖(p_i − p_j) / (2·radii)‖ ≥ 1 (each drone owns one ellipsoid of
-            these radii; DESIGN's Θ = diag(2·radii)).
+        radii: semi-axes of each drone's collision/downwash ellipsoid, (rx, ry, rz), m. Two
+            drones i, j are separated when ‖(p_i − p_j) / (2·radii)‖ ≥ 1, i.e. their centres
+            keep 2·rx side by side and 2·rz one above the other (the Crazyflie firmware's
+            per-drone reading; DESIGN's Θ = diag(2·radii), the *pairwise* envelope other tools
+            such as axswarm quote).
         limits: speed, acceleration and thrust limits.
         filter: safety-filter settings.
         spacing: preferred distance between neighbouring drones in formations, m.
@@ -215,10 +220,33 @@ def _positive(value: Any, where: str) -> float:
     return out
 
 
+def _same_count(asked: int | None, configured: int, what: str) -> None:
+    """A swarm size asked for on the command line must agree with the config's own."""
+    if asked is not None and int(asked) != configured:
+        raise ConfigError(f"--drones {asked} but {what}: give the same number, or leave one out")
+
+
+def _envelope_radii(table: dict[str, Any], source: str) -> tuple[float, float, float]:
+    """Per-drone radii from ``radii``, or half of a ``pairwise`` envelope (the minimum distance
+    between two centres per axis, as axswarm and some other tools give it)."""
+    if "radii" in table and "pairwise" in table:
+        raise ConfigError(f"{source}: [envelope] gives both radii and pairwise; give one "
+                          "(radii = pairwise / 2)")
+    if "pairwise" in table:
+        pairwise = _vector3(table["pairwise"], f"{source}: envelope.pairwise")
+        if min(pairwise) <= 0:
+            raise ConfigError(f"{source}: envelope.pairwise must be positive, got {list(pairwise)}")
+        return tuple(v / 2 for v in pairwise)  # type: ignore[return-value]
+    radii = _vector3(table.get("radii", DEFAULT_RADII), f"{source}: envelope.radii")
+    if min(radii) <= 0:
+        raise ConfigError(f"{source}: envelope.radii must be positive, got {list(radii)}")
+    return radii
+
+
 _KNOWN_KEYS = {
     "swarm": {"positions", "drones", "spacing", "height"},
     "arena": {"min", "max"},
-    "envelope": {"radii"},
+    "envelope": {"radii", "pairwise"},
     "limits": {f.name for f in dataclasses.fields(Limits)},
     "filter": {f.name for f in dataclasses.fields(FilterSettings)},
 }
@@ -229,7 +257,9 @@ def config_from_dict(data: dict[str, Any], drones: int | None = None, source: st
 
     Args:
         data: tables ``swarm``, ``arena``, ``envelope``, ``limits``, ``filter`` (all optional).
-        drones: if given, overrides the swarm size with a grid layout of this many drones.
+        drones: the swarm size asked for on the command line: a grid layout of this many drones
+            when ``data`` sets no size, else it must equal the size ``data`` sets (its
+            positions are kept).
         source: name of the input for error messages (a file path).
 
     Raises:
@@ -247,22 +277,21 @@ def config_from_dict(data: dict[str, Any], drones: int | None = None, source: st
     swarm = data.get("swarm", {})
     spacing = _positive(swarm.get("spacing", DEFAULT_SPACING), f"{source}: swarm.spacing")
     height = _positive(swarm.get("height", DEFAULT_HEIGHT), f"{source}: swarm.height")
-    if drones is not None:
-        positions = grid_layout(int(drones), spacing, height)
-    elif "positions" in swarm:
+    if "positions" in swarm:
         rows = swarm["positions"]
         if not isinstance(rows, list) or not rows:
             raise ConfigError(f"{source}: swarm.positions must be a non-empty list of [x, y, z]")
         positions = np.array([_vector3(r, f"{source}: swarm.positions[{i}]") for i, r in enumerate(rows)])
+        _same_count(drones, len(rows), f"{source} lists {len(rows)} positions")
     else:
-        count = swarm.get("drones", 10)
+        count = swarm.get("drones", 10 if drones is None else drones)
         if not isinstance(count, int) or isinstance(count, bool) or count < 1:
             raise ConfigError(f"{source}: swarm.drones must be a positive integer (need at least one drone), got {count!r}")
+        if "drones" in swarm:
+            _same_count(drones, count, f"{source} sets swarm.drones = {count}")
         positions = grid_layout(count, spacing, height)
 
-    radii = _vector3(data.get("envelope", {}).get("radii", DEFAULT_RADII), f"{source}: envelope.radii")
-    if min(radii) <= 0:
-        raise ConfigError(f"{source}: envelope.radii must be positive, got {list(radii)}")
+    radii = _envelope_radii(data.get("envelope", {}), source)
 
     if "arena" in data:
         arena_table = data["arena"]
@@ -328,7 +357,7 @@ def load_config(path: str | Path | None = None, drones: int | None = None) -> Sw
 
     Args:
         path: a TOML file, or None for the defaults (10 drones on a grid).
-        drones: if given, use a grid layout of this many drones instead of the file's.
+        drones: the swarm size asked for (see :func:`config_from_dict`).
     """
     if path is None:
         return config_from_dict({}, drones=drones, source="default config")
@@ -363,8 +392,11 @@ min = [-3.0, -3.0, 0.1]
 max = [3.0, 3.0, 2.5]
 
 [envelope]
-# Semi-axes of each drone's collision ellipsoid; z is taller because of the downwash.
-radii = [0.25, 0.25, 0.6]
+# Semi-axes of each drone's collision ellipsoid (z taller because of the downwash): two drones
+# keep 2 x 0.125 = 0.25 m between centres side by side and 2 x 0.3 = 0.6 m one above the other,
+# the separation the SwarmGPT paper flew on real Crazyflies. A tool that gives the *pairwise*
+# envelope (axswarm's 0.25/0.25/0.6): write `pairwise = [0.25, 0.25, 0.6]` instead of radii.
+radii = [0.125, 0.125, 0.3]
 
 [limits]
 v_max = 1.73          # m/s, top speed

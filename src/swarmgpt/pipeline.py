@@ -59,8 +59,7 @@ def build_version(number: int, choreography: Choreography, analysis: MusicAnalys
     with _timed(timings, "certify"):
         report("certify", 0.0, "independent certificate")
         certificate = safety.certify(trajectories, config, reference)
-        verdict = "SAFE" if certificate.safe else f"UNSAFE ({certificate.violation_count} violations)"
-        report("certify", 1.0, verdict)
+        report("certify", 1.0, certificate.verdict())
     return ShowVersion(number=number, choreography=choreography, reference=reference,
                        trajectories=trajectories, report=certificate, note=note, created=now_iso())
 
@@ -215,6 +214,23 @@ def show_lights(show: Show, overrides: dict[str, Any] | None = None, rate_hz: fl
     return light_track(show.analysis, show.config.n_drones, rate_hz, style=style)
 
 
+#: Exports that real drones fly: never written for a show the certificate did not pass.
+FLIGHT_FORMATS = ("crazyswarm", "skyc", "setpoints")
+
+
+def refuse_unsafe_flight(show: Show, formats: tuple[str, ...] | list[str]) -> None:
+    """Raise :class:`ShowError` when flight files are asked of a show that is not safe to fly,
+    naming what the certificate found."""
+    asked = [f for f in formats if f in FLIGHT_FORMATS]
+    certificate = show.current.report
+    if not asked or certificate.safe:
+        return
+    found = "; ".join(v.message for v in certificate.flight_violations[:3])
+    raise ShowError(f"{show.folder}: version {show.current.number} is NOT SAFE to fly, so no "
+                    f"{', '.join(asked)} files are written ({found}); the video and light "
+                    "exports still work for a look at it")
+
+
 def export_show(folder: Path, formats: tuple[str, ...] | list[str], out: Path | None = None,
                 version: int | None = None, report: Reporter = _silent,
                 light_overrides: dict[str, Any] | None = None, title: str | None = None) -> ExportResult:
@@ -225,6 +241,7 @@ def export_show(folder: Path, formats: tuple[str, ...] | list[str], out: Path | 
     from swarmgpt.export import crazyswarm
 
     show = load_show(folder, version)
+    refuse_unsafe_flight(show, formats)
     out = Path(out) if out is not None else show.folder / "exports"
     files = export.export_all(out, show.current.trajectories, show.config, analysis=show.analysis,
                               lights=show_lights(show, light_overrides),
@@ -237,8 +254,7 @@ def export_show(folder: Path, formats: tuple[str, ...] | list[str], out: Path | 
         polynomial_report = safety.certify(flown, show.config, show.current.reference)
         write_atomic(out / "crazyswarm" / "certificate.json",
                      json.dumps(polynomial_report.to_dict(), indent=1) + "\n")
-        verdict = "SAFE" if polynomial_report.safe else "NOT SAFE"
-        report("certify", 1.0, f"Crazyflie polynomials: {verdict}, min scaled distance "
+        report("certify", 1.0, f"Crazyflie polynomials: {polynomial_report.verdict()}, min scaled distance "
                                f"{polynomial_report.min_scaled_distance:.3f}")
     return ExportResult(out, files, polynomial_report)
 

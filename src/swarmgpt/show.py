@@ -133,7 +133,8 @@ def _write_version_folder(folder: Path, dirname: str, version: ShowVersion) -> N
 def _manifest_entry(version: ShowVersion, dirname: str) -> dict[str, Any]:
     return {"version": version.number, "dir": dirname, "created": version.created,
             "note": version.note, "modality": version.choreography.modality,
-            "safe": version.report.safe, "min_scaled_distance": version.report.min_scaled_distance,
+            "safe": version.report.safe, "on_beat": version.report.on_beat,
+            "min_scaled_distance": version.report.min_scaled_distance,
             "design_version": version.design_version}
 
 

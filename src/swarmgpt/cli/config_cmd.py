@@ -14,7 +14,7 @@ from swarmgpt.config import EXAMPLE_CONFIG, load_config
 
 def config(
     path: Optional[Path] = typer.Argument(None, help="A swarm TOML file to check; omit for the defaults."),
-    drones: Optional[int] = typer.Option(None, "--drones", "-n", help="Override the swarm size with a grid of N drones."),
+    drones: Optional[int] = typer.Option(None, "--drones", "-n", help="Swarm size: a grid of N drones, or the size the config must have."),
     example: bool = typer.Option(False, "--example", help="Print a commented example config and exit."),
 ) -> None:
     """Check a swarm config and print what it resolves to (or print an example with --example)."""
@@ -25,7 +25,9 @@ def config(
     table = Table(title=f"swarm config: {path or 'defaults'}", show_header=False)
     table.add_row("drones", str(cfg.n_drones))
     table.add_row("arena", f"{list(cfg.arena.min)} .. {list(cfg.arena.max)} m")
-    table.add_row("envelope radii", f"{list(cfg.radii)} m")
+    rx, ry, rz = cfg.radii
+    table.add_row("envelope radii", f"{list(cfg.radii)} m per drone: centres keep {2 * rx:g} m "
+                                    f"side by side, {2 * rz:g} m one above the other")
     table.add_row("v_max / a_max", f"{cfg.limits.v_max} m/s / {cfg.limits.a_max} m/s²")
     table.add_row("thrust", f"{cfg.limits.thrust_min_g} g .. {cfg.limits.thrust_max_g} g")
     table.add_row("filter", f"{cfg.filter.rate_hz} Hz, horizon {cfg.filter.horizon} steps")

@@ -87,7 +87,7 @@ def validate(
     bpm: Optional[float] = typer.Option(None, "--bpm", help="Without an analysis: a steady beat at this tempo..."),
     duration: Optional[float] = typer.Option(None, "--duration", help="...for this many seconds."),
     config: Optional[Path] = typer.Option(None, "--config", help="Swarm TOML; omit for the defaults."),
-    drones: Optional[int] = typer.Option(None, "--drones", "-n", help="Override the swarm size with a grid of N drones."),
+    drones: Optional[int] = typer.Option(None, "--drones", "-n", help="Swarm size: a grid of N drones, or the size the config must have."),
 ) -> None:
     """Check a choreography: print every problem (exit 2), or what each action asks of the drones."""
     from swarmgpt.motion.validate import implied_limits, load_choreography

@@ -22,6 +22,7 @@ if TYPE_CHECKING:  # the stages import JAX and librosa: keep `--help` fast
     from swarmgpt.show import Show
 
 console = Console(stderr=True)
+STRICT_HELP = "Fail (exit 3) when the show is safe to fly but some drone misses a beat."
 
 
 @contextlib.contextmanager
@@ -43,8 +44,15 @@ def stage_progress() -> Iterator:
 def certificate_table(report: SafetyReport, title: str, hints: Sequence[str] = ()) -> Table:
     """The certificate's figures and violations, then the filter's ``hints`` about their causes."""
     table = Table(title=title, show_header=False)
-    verdict = "[bold green]SAFE[/]" if report.safe else "[bold red]NOT SAFE[/]"
-    table.add_row("verdict", verdict + f" (sampled at {report.sample_rate_hz:.0f} Hz)")
+    flight = "[bold green]SAFE[/]" if report.safe else "[bold red]NOT SAFE[/]"
+    table.add_row("safe to fly", flight + f" (separation, speed, thrust, arena; sampled at "
+                                          f"{report.sample_rate_hz:.0f} Hz)")
+    from swarmgpt.safety.certify import WAYPOINT_TOLERANCE_M
+
+    missed = report.counts.get("waypoint", 0)
+    table.add_row("on the beat", "[green]yes[/]" if report.on_beat else
+                  f"[yellow]no[/]: {missed} beat miss{'es' if missed != 1 else ''} over "
+                  f"{WAYPOINT_TOLERANCE_M * 100:.0f} cm")
     table.add_row("min scaled distance", f"{report.min_scaled_distance:.3f} (≥ 1 is safe)")
     table.add_row("min distance", f"{report.min_distance_m:.3f} m")
     table.add_row("max speed", f"{report.max_speed_mps:.2f} m/s")
@@ -65,6 +73,15 @@ def certificate_table(report: SafetyReport, title: str, hints: Sequence[str] = (
 LLM_HELP = ("Language model: 'local' (embedded SmolLM2, offline), an OpenAI-compatible URL "
             "(e.g. http://localhost:11434/v1), or a .gguf file. Default: $OPENAI_BASE_URL if set, "
             "else https://api.openai.com/v1 if $OPENAI_API_KEY is set, else local.")
+
+
+def exit_for(report: SafetyReport, strict: bool = False) -> None:
+    """End the command as the commands' docstrings say: 1 not safe to fly, 3 safe but off the
+    beat with ``strict``, else carry on (exit 0)."""
+    if not report.safe:
+        raise typer.Exit(1)
+    if strict and not report.on_beat:
+        raise typer.Exit(3)
 
 
 def default_llm() -> str:
@@ -99,17 +116,20 @@ def create(
     prompt: Optional[str] = typer.Option(None, "--prompt", "-p", help="What you want, in words."),
     choreography: Optional[Path] = typer.Option(None, "--choreography", "-c",
                                                 help="A choreography JSON file (see README) instead of a prompt."),
-    drones: Optional[int] = typer.Option(None, "--drones", "-n", help="Swarm size (a grid layout); overrides the config's."),
+    drones: Optional[int] = typer.Option(None, "--drones", "-n", help="Swarm size: a grid layout of N drones, or with --config the size the config must have (its positions are kept)."),
     config: Optional[Path] = typer.Option(None, "--config", help="Swarm config TOML (`swarmgpt config --example`)."),
     modality: str = typer.Option("primitives", "--modality", help="primitives (scales) or waypoints (per-drone points)."),
     llm: Optional[str] = typer.Option(None, "--llm", help=LLM_HELP),
     model: Optional[str] = typer.Option(None, "--model", help="Model name at the --llm URL."),
     seed: int = typer.Option(0, "--seed", help="Seed of the model's sampling: same inputs, same show."),
     beats: str = typer.Option("track", "--beats", help="Beat detection: track (default) or peaks (the paper's)."),
+    strict: bool = typer.Option(False, "--strict", help=STRICT_HELP),
 ) -> None:
     """Make a certified show folder: analyse the song, design (from --prompt) or read (--choreography)
     the choreography, render it, run the safety filter, certify the result and save everything.
-    Exit 0 when the certificate passes, 1 when it does not, 2 on bad input."""
+
+    Exit codes: 0 safe to fly (beats missed are listed, not failed), 1 NOT SAFE to fly, 2 bad
+    input, 3 safe but missed a beat (only with --strict)."""
     if (prompt is None) == (choreography is None):
         raise SwarmGPTError("create: give exactly one of --prompt TEXT or --choreography FILE")
     if modality not in ("primitives", "waypoints"):
@@ -128,8 +148,7 @@ def create(
                                                model=model, modality=modality, seed=seed,
                                                beats=beats, report=report, timings=timings)
     print_summary(show, started, timings)
-    if not show.current.report.safe:
-        raise typer.Exit(1)
+    exit_for(show.current.report, strict)
 
 
 def refine(
@@ -137,9 +156,13 @@ def refine(
     message: str = typer.Argument(..., help='What to change, in words ("make the chorus faster").'),
     llm: Optional[str] = typer.Option(None, "--llm", help=LLM_HELP),
     model: Optional[str] = typer.Option(None, "--model", help="Model name at the --llm URL."),
+    strict: bool = typer.Option(False, "--strict", help=STRICT_HELP),
 ) -> None:
     """Ask the model for a new version of the show; it becomes current only when it validates.
-    The conversation and every version are kept (`swarmgpt history`)."""
+    The conversation and every version are kept (`swarmgpt history`).
+
+    Exit codes: 0 safe to fly (beats missed are listed, not failed), 1 NOT SAFE to fly, 2 bad
+    input, 3 safe but missed a beat (only with --strict)."""
     from swarmgpt import pipeline
 
     timings: dict[str, float] = {}
@@ -148,8 +171,7 @@ def refine(
         show = pipeline.refine_show(folder, message, llm=llm or default_llm(), model=model,
                                     report=report, timings=timings)
     print_summary(show, started, timings)
-    if not show.current.report.safe:
-        raise typer.Exit(1)
+    exit_for(show.current.report, strict)
 
 
 def history(
@@ -167,7 +189,8 @@ def history(
         table.add_column(column)
     for entry in show.versions:
         mark = "▶" if entry["version"] == show.current.number else ""
-        verdict = "[green]safe[/]" if entry["safe"] else "[red]unsafe[/]"
+        verdict = "[red]unsafe[/]" if not entry["safe"] else (
+            "[green]safe[/]" if entry.get("on_beat", True) else "[green]safe[/], [yellow]beats missed[/]")
         table.add_row(mark, str(entry["version"]), entry["created"], entry["note"], entry["modality"],
                       verdict, f"{entry['min_scaled_distance']:.3f}")
     Console().print(table)
@@ -179,8 +202,14 @@ def check(
         False, "--json", help="Print the certificate as one JSON object, with `filter_hints`: the filter's "
                               "own account of why drones collided, where it has one."),
     version: Optional[int] = typer.Option(None, "--version", help="Check this version instead of the current one."),
+    strict: bool = typer.Option(False, "--strict", help=STRICT_HELP),
 ) -> None:
-    """Re-certify a saved show from its saved trajectories. Exit 0 when safe, 1 when not, 2 on bad input."""
+    """Re-certify a saved show from its saved trajectories, independently of the filter. Two
+    verdicts: *safe to fly* (separation, speed, acceleration, thrust, arena at every sample) and
+    *on the beat* (every drone within 10 cm of its design on every beat).
+
+    Exit codes: 0 safe to fly (beats missed are listed, not failed), 1 NOT SAFE to fly, 2 bad
+    input (not a show folder, unreadable files), 3 safe but missed a beat (only with --strict)."""
     from swarmgpt import pipeline
     from swarmgpt.safety.hints import crowding_hints
 
@@ -190,8 +219,7 @@ def check(
         typer.echo(json.dumps({**report.to_dict(), "filter_hints": hints}))
     else:
         Console().print(certificate_table(report, f"{folder} · version {show.current.number}", hints))
-    if not report.safe:
-        raise typer.Exit(1)
+    exit_for(report, strict)
 
 
 def simulate(
@@ -241,8 +269,8 @@ def export(
         result = pipeline.export_show(folder, formats, out, version, report=report,
                                       light_overrides=parse_settings(light, "--light"))
     print_exports(result)
-    if result.polynomial_report is not None and not result.polynomial_report.safe:
-        raise typer.Exit(1)
+    if result.polynomial_report is not None:
+        exit_for(result.polynomial_report)
 
 
 def parse_settings(pairs: list[str], option: str) -> dict:
@@ -267,8 +295,9 @@ def print_exports(result) -> None:
         table.add_row(name, shown)
     if result.polynomial_report is not None:
         poly = result.polynomial_report
-        verdict = "[green]SAFE[/]" if poly.safe else "[red]NOT SAFE[/]"
-        table.add_row("Crazyflie fit", f"{verdict}, min scaled distance {poly.min_scaled_distance:.3f}")
+        colour = "green" if poly.safe else "red"
+        table.add_row("Crazyflie fit", f"[{colour}]{poly.verdict()}[/], min scaled distance "
+                                       f"{poly.min_scaled_distance:.3f}")
     console.print(table)
 
 
@@ -307,8 +336,9 @@ def demo(
     console.print(f"\n[bold]Look at:[/] {exports.folder / 'show.mp4'} (video with the song), "
                   f"{exports.folder / 'poster.png'}, {out / 'show.json'}; "
                   f"`swarmgpt serve` to watch and refine it in the browser.")
-    if not show.current.report.safe or (exports.polynomial_report and not exports.polynomial_report.safe):
-        raise typer.Exit(1)
+    exit_for(show.current.report)
+    if exports.polynomial_report is not None:
+        exit_for(exports.polynomial_report)
 
 
 def register(app: typer.Typer) -> None:

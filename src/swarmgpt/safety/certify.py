@@ -18,7 +18,8 @@ import numpy as np
 
 from swarmgpt.config import GRAVITY, SwarmConfig
 from swarmgpt.motion.types import Reference
-from swarmgpt.safety.types import SafetyInputError, SafetyReport, Trajectories, Violation
+from swarmgpt.safety.types import (BEAT_KINDS, FLIGHT_KINDS, SafetyInputError, SafetyReport,
+                                   Trajectories, Violation)
 
 MIN_RATE_HZ = 100.0
 WAYPOINT_TOLERANCE_M = 0.1
@@ -80,14 +81,15 @@ class _Findings:
             self.add(Violation(kind, (drone,), float(t[first]), float(t[last]), worst, float(limit),
                                describe(drone, worst, t[first], t[last])))
 
-    def listed(self) -> tuple[tuple[Violation, ...], int]:
-        out, count = [], 0
+    def listed(self) -> tuple[tuple[Violation, ...], dict[str, int]]:
+        """The worst violations of each kind, and how many of each kind were found."""
+        out, counts = [], {}
         for kind, items in self.by_kind.items():
-            count += len(items)
+            counts[kind] = len(items)
             lower_is_worse = kind == "collision"
             items = sorted(items, key=lambda v: v.value if lower_is_worse else -v.value)
             out.extend(items[:MAX_LISTED_PER_KIND])
-        return tuple(out), count
+        return tuple(out), counts
 
 
 def _sorted_sweep(q: np.ndarray, cutoff_margin: float, threshold: float):
@@ -208,7 +210,8 @@ def certify(trajectories: Trajectories, config: SwarmConfig, reference: Referenc
             (NaN without it).
 
     Returns:
-        A report: safe iff no violation of any kind was found.
+        A report: ``safe`` (to fly) iff no collision, speed, acceleration, thrust or arena
+        violation was found; ``on_beat`` iff no beat waypoint was missed.
 
     Raises:
         SafetyInputError: trajectories that do not match the configuration or are not finite.
@@ -266,14 +269,16 @@ def certify(trajectories: Trajectories, config: SwarmConfig, reference: Referenc
     if reference is not None:
         waypoint_error, deviation = _reference_checks(findings, t, pos, reference)
 
-    violations, count = findings.listed()
+    violations, counts = findings.listed()
     return SafetyReport(
-        safe=count == 0, sample_rate_hz=float(rate), min_scaled_distance=float(min_scaled),
+        safe=not any(counts.get(kind) for kind in FLIGHT_KINDS),
+        on_beat=not any(counts.get(kind) for kind in BEAT_KINDS), counts=counts,
+        sample_rate_hz=float(rate), min_scaled_distance=float(min_scaled),
         min_distance_m=float(min_metres), max_speed_mps=float(speed.max()),
         max_acceleration_mps2=float(accel.max()), min_thrust_mps2=float(thrust.min()),
         max_thrust_mps2=float(thrust.max()), arena_overshoot_m=overshoot,
         max_waypoint_error_m=waypoint_error, mean_deviation_m=deviation,
-        violations=violations, violation_count=count)
+        violations=violations, violation_count=sum(counts.values()))
 
 
 def _sample(t: np.ndarray, pos: np.ndarray, times: np.ndarray) -> np.ndarray:

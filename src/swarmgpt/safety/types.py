@@ -90,9 +90,24 @@ class Violation:
     message: str
 
 
+#: Violation kinds that make a show unsafe to fly.
+FLIGHT_KINDS = ("collision", "speed", "acceleration", "thrust", "arena")
+#: Violation kinds that make a safe show miss its design: late or early on a beat.
+BEAT_KINDS = ("waypoint",)
+
+
 @dataclasses.dataclass(frozen=True)
 class SafetyReport:
-    """The independent certificate of a set of trajectories (see ``safety.certify``)."""
+    """The independent certificate of a set of trajectories (see ``safety.certify``).
+
+    Two verdicts, two questions:
+
+    * ``safe``: *safe to fly*: no collision and every limit (speed, acceleration, thrust, the
+      arena) held, at every sample. Only this makes a show flyable.
+    * ``on_beat``: every drone was where the design wanted it on every beat (within
+      ``WAYPOINT_TOLERANCE_M``). A safe show that misses a beat still flies; the misses are
+      listed as ``waypoint`` violations.
+    """
 
     safe: bool
     sample_rate_hz: float
@@ -108,6 +123,32 @@ class SafetyReport:
     violations: tuple[Violation, ...] = ()
     #: All failing intervals found; ``violations`` lists at most a capped number of them.
     violation_count: int = 0
+    on_beat: bool = True
+    #: Failing intervals per kind (all of them, listed or not).
+    counts: dict[str, int] = dataclasses.field(default_factory=dict)
+
+    @property
+    def certified(self) -> bool:
+        """Safe to fly and on the beat: nothing to report."""
+        return self.safe and self.on_beat
+
+    @property
+    def flight_violations(self) -> tuple[Violation, ...]:
+        """The listed violations that make the show unsafe to fly."""
+        return tuple(v for v in self.violations if v.kind in FLIGHT_KINDS)
+
+    @property
+    def beat_misses(self) -> tuple[Violation, ...]:
+        """The listed beats some drone missed."""
+        return tuple(v for v in self.violations if v.kind in BEAT_KINDS)
+
+    def verdict(self) -> str:
+        """One line: 'SAFE', 'SAFE, 3 beats missed' or 'NOT SAFE (4 violations)'."""
+        if not self.safe:
+            flight = sum(self.counts.get(k, 0) for k in FLIGHT_KINDS) or self.violation_count
+            return f"NOT SAFE ({flight} violation{'s' if flight != 1 else ''})"
+        missed = sum(self.counts.get(k, 0) for k in BEAT_KINDS)
+        return "SAFE" if self.on_beat else f"SAFE, {missed} beat{'s' if missed != 1 else ''} missed"
 
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
@@ -119,4 +160,13 @@ class SafetyReport:
         data = dict(data)
         data["violations"] = tuple(
             Violation(**{**v, "drones": tuple(v["drones"])}) for v in data.get("violations", []))
+        if "on_beat" not in data:
+            # Written before the two verdicts: its "safe" covered the beats too, so it stays as
+            # strict as it was.
+            data["on_beat"] = not any(v.kind in BEAT_KINDS for v in data["violations"])
+        if "counts" not in data:
+            counts: dict[str, int] = {}
+            for v in data["violations"]:
+                counts[v.kind] = counts.get(v.kind, 0) + 1
+            data["counts"] = counts
         return cls(**data)

@@ -280,7 +280,7 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
                                                    model=body.model, modality=body.modality,
                                                    seed=body.seed, beats=body.beats, report=report)
             return {"show": body.name, "version": show.current.number,
-                    "safe": show.current.report.safe}
+                    "safe": show.current.report.safe, "on_beat": show.current.report.on_beat}
 
         return jobs.submit("create", body.name, work).summary()
 
@@ -293,7 +293,8 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
         def work(report: Any) -> dict[str, Any]:
             show = pipeline.refine_show(folder, body.message, llm=llm, model=body.model,
                                         report=report)
-            return {"show": name, "version": show.current.number, "safe": show.current.report.safe}
+            return {"show": name, "version": show.current.number, "safe": show.current.report.safe,
+                    "on_beat": show.current.report.on_beat}
 
         return jobs.submit("refine", name, work).summary()
 
@@ -350,7 +351,7 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
                             if v["version"] == manifest["current_version"]), {})
             out.append({"name": name, "versions": len(manifest["versions"]),
                         "current_version": manifest["current_version"],
-                        "safe": current.get("safe"), "busy": jobs.busy_with(name) is not None})
+                        "safe": current.get("safe"), "on_beat": current.get("on_beat"), "busy": jobs.busy_with(name) is not None})
         return out
 
     @app.get("/api/shows/{name}", tags=["shows"],

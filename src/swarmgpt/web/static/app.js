@@ -107,7 +107,9 @@ function followJob(job) {
 }
 const summarise = (result) => result.files
   ? `${result.files.length} file(s) exported`
-  : `version ${result.version}, ${result.safe ? 'SAFE' : 'NOT SAFE'}`;
+  : `version ${result.version}, ${verdict(result)}`;
+// The certificate's two verdicts: safe to fly, and on the beat.
+const verdict = (c) => (!c.safe ? 'NOT SAFE' : c.on_beat === false ? 'SAFE, beats missed' : 'SAFE');
 function log(text, className) {
   const item = el('li', { textContent: text, className });
   $('log').append(item);
@@ -213,9 +215,10 @@ function showCertificate(c, hints = []) {
   const badge = $('badge');
   badge.hidden = false;
   badge.className = c.safe ? 'safe' : 'unsafe';
-  badge.textContent = c.safe ? 'SAFE' : `NOT SAFE · ${c.violations.length} violation(s)`;
+  badge.textContent = c.safe ? verdict(c) : `NOT SAFE · ${c.violations.length} violation(s)`;
   const rows = [
-    ['verdict', c.safe ? 'safe' : 'not safe'],
+    ['safe to fly', c.safe ? 'yes' : 'no'],
+    ['on the beat', c.on_beat === false ? 'no' : 'yes'],
     ['min scaled distance', `${c.min_scaled_distance.toFixed(3)} (≥ 1 is safe)`],
     ['min distance', `${c.min_distance_m.toFixed(3)} m`],
     ['max speed', `${c.max_speed_mps.toFixed(2)} m/s`],
