@@ -20,8 +20,11 @@ def test_example_config_parses_to_what_it_says(tmp_path):
     path.write_text(EXAMPLE_CONFIG)
     cfg = load_config(path)
     assert cfg.n_drones == 3
-    assert cfg.arena.min == (-3.0, -3.0, 0.1) and cfg.arena.max == (3.0, 3.0, 2.5)
+    assert cfg.arena.min == (-3.0, -3.0, 0.0) and cfg.arena.max == (3.0, 3.0, 2.5)
     np.testing.assert_allclose(cfg.positions[1], [0.6, 0.0, 1.0])
+    # Ground spots below the start layout, 2 cm above the floor; the choreography keeps 0.1 m up.
+    np.testing.assert_allclose(cfg.ground[1], [0.6, 0.0, 0.02])
+    assert cfg.flight_arena.min == (-3.0, -3.0, 0.1)
 
 
 @pytest.mark.parametrize("n", [1, 10, 50, 200, 500])
@@ -54,6 +57,10 @@ def test_grid_layout_keeps_spacing():
     ({"limits": {"thrust_max_g": 0.9}}, "must bracket hover"),
     ({"swarm": {"speed": 3}}, "unknown key(s) ['speed'] in [swarm]"),
     ({"room": {}}, "unknown table [room]"),
+    ({"swarm": {"positions": [[0, 0, 1], [0, 0.6, 1]], "ground": [[0, 0, 0.02]]}}, "swarm.ground must list one"),
+    ({"swarm": {"positions": [[0, 0, 1], [0, 0, 2]]}}, "drones 0 and 1 stand on the ground 0.000 m apart"),
+    ({"swarm": {"positions": [[0, 0, 1], [1, 0, 1]], "ground": [[0, 0, 1.5], [1, 0, 0]]}},
+     "drone 0 starts at height 1.000 m, not above its ground spot"),
     ({"filter": {"horizon": 0}}, "filter.horizon must be a positive integer"),
 ])
 def test_impossible_configs_are_named(data, message):

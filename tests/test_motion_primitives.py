@@ -292,6 +292,33 @@ def test_assignment_is_optimal_against_brute_force(seed):
     assert sorted(map(tuple, chosen)) == sorted(map(tuple, targets))
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_assignment_in_the_envelope_metric_keeps_formation_changes_apart(seed):
+    """CAPT: with starts and goals √2 apart in the Θ-scaled metric, the min-sum-of-squares
+    assignment in that metric, flown along straight lines on one time law, never brings two
+    drones inside each other's envelope."""
+    rng = np.random.default_rng(seed)
+    theta = np.array([0.25, 0.25, 0.6])
+
+    def spread_points(n):
+        points = []
+        while len(points) < n:
+            p = rng.uniform([-1.5, -1.5, 0.5], [1.5, 1.5, 2.5])
+            if all(np.linalg.norm((p - q) / theta) >= np.sqrt(2) for q in points):
+                points.append(p)
+        return np.array(points)
+
+    start, goal = spread_points(20), spread_points(20)
+    chosen = assign(start, goal, theta)
+    s = np.linspace(0, 1, 401)[:, None, None]
+    paths = start[None] + s * (chosen - start)[None]  # (S, n, 3)
+    scaled = (paths[:, :, None] - paths[:, None]) / theta
+    distance = np.linalg.norm(scaled, axis=-1) + np.eye(20) * 99
+    assert distance.min() >= 1.0
+    cost = (((chosen - start) / theta) ** 2).sum()
+    assert cost <= (((assign(start, goal) - start) / theta) ** 2).sum() + 1e-9
+
+
 def test_subset_actions_leave_other_drones_and_carry_state(config, analysis):
     actions = [act("move_z", 0, 8, drones=[1, 3], dz_m=0.5), act("rotate", 8, 16, drones=[1, 3], angle_deg=180)]
     _, ref = show(actions, analysis, config)

@@ -120,8 +120,8 @@ def test_a_formation_that_does_not_fit_the_arena_is_not_squeezed(analysis, confi
 
 
 def test_a_formation_closer_than_the_envelope_fails(analysis, config):
-    found = only_problem([act("form_line", 0, 16, spacing_m=0.3)], analysis, config)
-    assert "two of its points would be 0.30 m apart, inside the drones' envelope (scaled distance 0.60 < 1" in found
+    found = only_problem([act("form_line", 0, 16, spacing_m=0.2)], analysis, config)
+    assert "two of its points would be 0.20 m apart, inside the drones' envelope (scaled distance 0.80 < 1" in found
 
 
 def test_form_points_count_and_arena(analysis, config):
@@ -183,7 +183,7 @@ def test_two_drones_at_the_same_point(analysis, config):
     rows[3] = rows[1] + [0, -0.2, 0]
     found = problems({"waypoints": [wp(4, rows)]}, analysis, config)
     assert found == ["waypoint at beat 4: drones 1 and 3 are 0.20 m apart, inside each other's envelope "
-                     "(scaled distance 0.40 < 1; radii [0.25, 0.25, 0.6] m)"]
+                     "(scaled distance 0.80 < 1; radii [0.125, 0.125, 0.3] m)"]
 
 
 def test_waypoint_outside_the_arena(analysis, config):

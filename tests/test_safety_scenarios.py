@@ -141,12 +141,12 @@ def test_transition_between_two_formations_is_certified():
     _assert_certified(report)
 
 
-def test_everyone_to_one_point_is_reported_unsafe_with_every_miss_named():
+def test_everyone_to_one_point_is_reported_off_the_beat_with_every_miss_named():
     start = scenes.grid(8, 0.8, 1.2)
     reference = scenes.transition(start, np.tile([0.0, 0.0, 1.2], (8, 1)), move_time=4.0)
     config = _config(start)
     trajectories, report = _filter_and_certify(reference, config)
-    assert not report.safe
+    assert not report.on_beat and not report.certified
     assert not trajectories.converged.all() or trajectories.fallback.max() > 0
     # It kept them apart and says who missed the point, when, and by how much.
     _assert_only_named_beat_misses(reference, trajectories, report)

@@ -68,8 +68,11 @@ def test_forced_collision_is_reported_as_contact():
     s = np.clip((t - 1.0) / 3.0, 0.0, 1.0)
     smooth = s * s * (3 - 2 * s)
     pos[1] = start + smooth[:, None] * (target - start)
-    # Drone 3 lands on the floor over the same time.
+    # Drone 3 drops to the floor over the same time, away from its ground spot (a crash: a
+    # drone standing on its ground spot touches the floor by design).
     pos[3, :, 2] = pos[3, 0, 2] * (1 - smooth)
+    outward = pos[3, 0, :2] / np.linalg.norm(pos[3, 0, :2])
+    pos[3, :, :2] += 0.3 * smooth[:, None] * outward
     vel[[1, 3]] = np.gradient(pos[[1, 3]], t, axis=1)
     crash = dataclasses.replace(trajectories, pos=pos, vel=vel, acc=np.gradient(vel, t, axis=1))
     result = simulate(crash, config_for(trajectories))

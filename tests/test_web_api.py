@@ -61,7 +61,8 @@ def events_of(client, job_id):
 
 def test_library_lists_opens_and_previews_a_show(client, saved):
     assert client.get("/api/shows").json() == [
-        {"name": "turn", "versions": 2, "current_version": 2, "safe": True, "busy": False}]
+        {"name": "turn", "versions": 2, "current_version": 2, "safe": True, "on_beat": True,
+         "busy": False}]
     show = client.get("/api/shows/turn").json()
     assert show["current_version"] == 2 and show["n_drones"] == 3
     assert [v["version"] for v in show["versions"]] == [1, 2]

@@ -8,8 +8,9 @@ A config is read from TOML::
     [swarm]
     positions = [[0.0, 0.0, 1.0], [0.6, 0.0, 1.0]]   # or: drones = 10 (a grid layout)
     spacing = 0.6                                    # layout spacing when `drones` is given
+    ground = [[0.0, 0.0, 0.02], [0.6, 0.0, 0.02]]    # before take-off; default below positions
     [arena]
-    min = [-3.0, -3.0, 0.1]                          # omit the table: it grows with the swarm
+    min = [-3.0, -3.0, 0.0]                          # z: the floor; omit: it grows with the swarm
     max = [3.0, 3.0, 2.5]
     [envelope]
     radii = [0.125, 0.125, 0.3]                      # per-drone semi-axes: 0.25 m apart side by
@@ -51,7 +52,13 @@ DEFAULT_HEIGHT = 1.0  # m, start height of the default layout
 #: Free space kept around the default layout when the arena is grown to fit the swarm.
 ARENA_MARGIN = 1.5  # m
 MIN_ARENA_HEIGHT = 2.5  # m; a grown arena is at least this tall
-FLOOR_CLEARANCE = 0.1  # m; lowest allowed altitude in a grown arena
+FLOOR = 0.0  # m; the floor of a grown arena
+#: The choreography keeps at least this far above the arena's floor (take-off and landing go
+#: lower, to the ground).
+FLIGHT_CLEARANCE = 0.1  # m
+#: Height of a drone's centre above the floor while it stands on the ground (a Crazyflie 2.1
+#: on its motor mounts): default ground spots are at the floor plus this.
+GROUND_HEIGHT = 0.02  # m
 
 
 @dataclasses.dataclass(frozen=True)
@@ -140,10 +147,28 @@ class SwarmConfig:
     limits: Limits = Limits()
     filter: FilterSettings = FilterSettings()
     spacing: float = DEFAULT_SPACING
+    ground_positions: np.ndarray | None = None
 
     @property
     def n_drones(self) -> int:
         return int(self.positions.shape[0])
+
+    @property
+    def ground(self) -> np.ndarray:
+        """Where each drone stands before take-off, shape (n_drones, 3), m: the config's
+        ``[swarm] ground``, else below its start position, :data:`GROUND_HEIGHT` above the
+        arena's floor."""
+        if self.ground_positions is not None:
+            return self.ground_positions
+        return default_ground(self.positions, self.arena)
+
+    @property
+    def flight_arena(self) -> "Arena":
+        """The box the choreography keeps to: the arena with its floor raised by
+        :data:`FLIGHT_CLEARANCE` (only take-off and landing go lower)."""
+        lo = list(self.arena.min)
+        lo[2] += FLIGHT_CLEARANCE
+        return Arena(tuple(lo), self.arena.max)  # type: ignore[arg-type]
 
     @property
     def theta(self) -> np.ndarray:
@@ -156,8 +181,11 @@ class SwarmConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """A TOML/JSON-ready dict that :func:`config_from_dict` reads back to an equal config."""
+        swarm: dict[str, Any] = {"positions": self.positions.tolist(), "spacing": self.spacing}
+        if self.ground_positions is not None:
+            swarm["ground"] = self.ground_positions.tolist()
         return {
-            "swarm": {"positions": self.positions.tolist(), "spacing": self.spacing},
+            "swarm": swarm,
             "arena": {"min": list(self.arena.min), "max": list(self.arena.max)},
             "envelope": {"radii": list(self.radii)},
             "limits": dataclasses.asdict(self.limits),
@@ -186,12 +214,17 @@ def grid_layout(n_drones: int, spacing: float = DEFAULT_SPACING, height: float =
     return np.stack([x, y, np.full(n_drones, height)], axis=1)
 
 
+def default_ground(positions: np.ndarray, arena: Arena) -> np.ndarray:
+    """Ground spots below ``positions`` (N, 3), :data:`GROUND_HEIGHT` above the arena's floor."""
+    return np.column_stack([positions[:, :2], np.full(positions.shape[0], arena.min[2] + GROUND_HEIGHT)])
+
+
 def arena_for(positions: np.ndarray, margin: float = ARENA_MARGIN) -> Arena:
     """The smallest sensible arena around ``positions`` (shape (N, 3)): the swarm's footprint
     plus ``margin`` on every side, at least ``MIN_ARENA_HEIGHT`` tall."""
     lo = positions.min(axis=0) - margin
     hi = positions.max(axis=0) + margin
-    lo[2] = FLOOR_CLEARANCE
+    lo[2] = FLOOR
     hi[2] = max(MIN_ARENA_HEIGHT, positions[:, 2].max() + margin)
     # A swarm of a few drones still gets a room big enough to dance in.
     half = np.maximum((hi[:2] - lo[:2]) / 2, 3.0)
@@ -244,7 +277,7 @@ def _envelope_radii(table: dict[str, Any], source: str) -> tuple[float, float, f
 
 
 _KNOWN_KEYS = {
-    "swarm": {"positions", "drones", "spacing", "height"},
+    "swarm": {"positions", "drones", "spacing", "height", "ground"},
     "arena": {"min", "max"},
     "envelope": {"radii", "pairwise"},
     "limits": {f.name for f in dataclasses.fields(Limits)},
@@ -322,34 +355,60 @@ def config_from_dict(data: dict[str, Any], drones: int | None = None, source: st
             filter_table[key] = _positive(filter_table[key], f"{source}: filter.{key}")
     settings = FilterSettings(**filter_table)
 
+    ground = None
+    if "ground" in swarm:
+        rows = swarm["ground"]
+        if not isinstance(rows, list) or len(rows) != positions.shape[0]:
+            raise ConfigError(f"{source}: swarm.ground must list one [x, y, z] per drone "
+                              f"({positions.shape[0]}), got {len(rows) if isinstance(rows, list) else rows!r}")
+        ground = np.array([_vector3(r, f"{source}: swarm.ground[{i}]") for i, r in enumerate(rows)])
+
     config = SwarmConfig(positions=positions, arena=arena, radii=radii, limits=limits,
-                         filter=settings, spacing=spacing)
+                         filter=settings, spacing=spacing, ground_positions=ground)
     validate(config, source)
     return config
 
 
-def validate(config: SwarmConfig, source: str = "config") -> None:
-    """Raise :class:`ConfigError` when the swarm cannot be flown as configured."""
-    pos = config.positions
-    if pos.ndim != 2 or pos.shape[1] != 3 or pos.shape[0] < 1:
-        raise ConfigError(f"{source}: need at least one drone with [x, y, z], got shape {pos.shape}")
-    outside = np.where(np.any((pos < config.arena.lo) | (pos > config.arena.hi), axis=1))[0]
+def _check_layout(points: np.ndarray, box: Arena, config: SwarmConfig, what: str, pair: str,
+                  source: str) -> None:
+    """Every point (N, 3) inside ``box`` and every pair outside each other's envelope; ``what``
+    and ``pair`` word the messages ("starts at", "start")."""
+    outside = np.where(np.any((points < box.lo) | (points > box.hi), axis=1))[0]
     if outside.size:
         i = int(outside[0])
         raise ConfigError(
-            f"{source}: drone {i} starts at {pos[i].round(3).tolist()}, outside the arena "
-            f"{list(config.arena.min)}..{list(config.arena.max)}"
+            f"{source}: drone {i} {what} {points[i].round(3).tolist()}, outside the arena "
+            f"{list(box.min)}..{list(box.max)}"
             + (f" ({outside.size} drones outside)" if outside.size > 1 else ""))
-    if config.n_drones > 1:
-        scaled = (pos[:, None, :] - pos[None, :, :]) / config.theta
+    if points.shape[0] > 1:
+        scaled = (points[:, None, :] - points[None, :, :]) / config.theta
         dist = np.linalg.norm(scaled, axis=-1)
         np.fill_diagonal(dist, np.inf)
         i, j = np.unravel_index(np.argmin(dist), dist.shape)
         if dist[i, j] < 1.0:
             raise ConfigError(
-                f"{source}: drones {min(i, j)} and {max(i, j)} start "
-                f"{np.linalg.norm(pos[i] - pos[j]):.3f} m apart, inside each other's envelope "
+                f"{source}: drones {min(i, j)} and {max(i, j)} {pair} "
+                f"{np.linalg.norm(points[i] - points[j]):.3f} m apart, inside each other's envelope "
                 f"(scaled distance {dist[i, j]:.3f} < 1; radii {list(config.radii)} m)")
+
+
+def validate(config: SwarmConfig, source: str = "config") -> None:
+    """Raise :class:`ConfigError` when the swarm cannot be flown as configured: start positions
+    in the arena and apart, ground spots in the arena, apart, and below their take-off heights
+    with the air spots above them apart too (the climb is vertical)."""
+    pos = config.positions
+    if pos.ndim != 2 or pos.shape[1] != 3 or pos.shape[0] < 1:
+        raise ConfigError(f"{source}: need at least one drone with [x, y, z], got shape {pos.shape}")
+    _check_layout(pos, config.arena, config, "starts at", "start", source)
+    ground = config.ground
+    _check_layout(ground, config.arena, config, "stands (on the ground) at", "stand on the ground", source)
+    air = np.column_stack([ground[:, :2], pos[:, 2]])
+    low = np.flatnonzero(air[:, 2] <= ground[:, 2])
+    if low.size:
+        i = int(low[0])
+        raise ConfigError(f"{source}: drone {i} starts at height {pos[i, 2]:.3f} m, not above its "
+                          f"ground spot at {ground[i, 2]:.3f} m")
+    _check_layout(air, config.arena, config, "climbs (above its ground spot) to", "climb (above their ground spots) to points", source)
 
 
 def load_config(path: str | Path | None = None, drones: int | None = None) -> SwarmConfig:
@@ -386,9 +445,14 @@ EXAMPLE_CONFIG = '''\
 #   height = 1.0       # start height of the grid
 positions = [[0.0, 0.0, 1.0], [0.6, 0.0, 1.0], [1.2, 0.0, 1.0]]
 
+# Where each drone stands before take-off and after landing, one [x, y, z] per drone; the
+# default is below each start position, 2 cm above the floor (the arena's min z).
+#   ground = [[0.0, 0.0, 0.02], [0.6, 0.0, 0.02], [1.2, 0.0, 0.02]]
+
 [arena]
-# The box the drones must stay in. Leave this table out and it grows with the swarm.
-min = [-3.0, -3.0, 0.1]
+# The room the drones must stay in; min z is the floor (take-off and landing reach it, the
+# choreography keeps 0.1 m above it). Leave this table out and it grows with the swarm.
+min = [-3.0, -3.0, 0.0]
 max = [3.0, 3.0, 2.5]
 
 [envelope]

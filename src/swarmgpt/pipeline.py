@@ -25,7 +25,7 @@ from swarmgpt.show import (Show, ShowVersion, add_version, load_show, now_iso, s
 
 #: ``report(stage, fraction, message)``: stage is one of STAGES, fraction in [0, 1].
 Reporter = Callable[[str, float, str], None]
-STAGES = ("analyse", "design", "render", "filter", "certify", "save", "simulate", "export")
+STAGES = ("analyse", "design", "render", "filter", "certify", "repair", "save", "simulate", "export")
 
 
 def _silent(stage: str, fraction: float, message: str) -> None:
@@ -41,16 +41,54 @@ def _timed(timings: dict[str, float], stage: str) -> Iterator[None]:
         timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - started
 
 
+#: Rounds of repair after a failed certificate: each lengthens up to three actions and flies the
+#: whole show again.
+MAX_REPAIR_ROUNDS = 2
+
+
+def _rank(version: ShowVersion) -> tuple:
+    """Better versions sort first: safe to fly, then on the beat, then fewer violations."""
+    report = version.report
+    return (not report.safe, not report.on_beat, report.violation_count)
+
+
 def build_version(number: int, choreography: Choreography, analysis: MusicAnalysis,
                   config: SwarmConfig, note: str = "", report: Reporter = _silent,
-                  timings: dict[str, float] | None = None) -> ShowVersion:
-    """Render, filter and certify one design. ``timings`` (if given) receives seconds per stage."""
+                  timings: dict[str, float] | None = None,
+                  max_repairs: int = MAX_REPAIR_ROUNDS) -> ShowVersion:
+    """Render the design with its take-off and landing, filter and certify it; when the
+    certificate fails, let the motion stage repair what it owns (more beats for the actions
+    behind the findings) and fly it again, at most ``max_repairs`` times. The best version is
+    kept, with every repair that made it and why (``ShowVersion.repairs``). ``timings`` (if
+    given) receives seconds per stage."""
     timings = timings if timings is not None else {}
+    best = _fly(number, choreography, analysis, config, note, report, timings)
+    repairs: list[str] = []
+    current = best
+    for round_ in range(max_repairs):
+        if current.report.certified:
+            break
+        fixed = motion.repair(current.choreography, current.report.violations, analysis, config)
+        if fixed is None:
+            break
+        for line in fixed.notes:
+            report("repair", (round_ + 1) / (max_repairs + 1), line)
+        current = _fly(number, fixed.choreography, analysis, config, note, report, timings)
+        repairs += fixed.notes
+        if _rank(current) < _rank(best):
+            best = dataclasses.replace(current, repairs=tuple(repairs))
+    return best
+
+
+def _fly(number: int, choreography: Choreography, analysis: MusicAnalysis, config: SwarmConfig,
+         note: str, report: Reporter, timings: dict[str, float]) -> ShowVersion:
+    """Render with take-off and landing, filter and certify, once."""
     LightStyle.from_dict(choreography.lights)  # a bad light setting is an input error, now
     with _timed(timings, "render"):
         report("render", 0.0, "rendering reference trajectories")
-        reference = motion.render(choreography, analysis, config)
-        report("render", 1.0, f"{reference.n_drones} drones, {reference.duration:.1f} s")
+        reference = motion.ground_to_ground(motion.render(choreography, analysis, config), config)
+        report("render", 1.0, f"{reference.n_drones} drones, {reference.duration:.1f} s from the "
+                              f"ground back to the ground")
     with _timed(timings, "filter"):
         report("filter", 0.0, "safety filter")
         trajectories = safety.filter_reference(

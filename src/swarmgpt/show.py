@@ -62,6 +62,9 @@ class ShowVersion:
     note: str = ""  # how this version came to be ("choreography file x.json", "refine: higher")
     created: str = ""  # ISO 8601, UTC
     design_version: int | None = None  # index of this design in the session, if a model made it
+    #: What the pipeline changed after a failed certificate, one line each with its reason
+    #: ("the form_grid change ending at beat 48 got 4 more beats: drones 117, 125 missed it ...").
+    repairs: tuple[str, ...] = ()
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -135,7 +138,7 @@ def _manifest_entry(version: ShowVersion, dirname: str) -> dict[str, Any]:
             "note": version.note, "modality": version.choreography.modality,
             "safe": version.report.safe, "on_beat": version.report.on_beat,
             "min_scaled_distance": version.report.min_scaled_distance,
-            "design_version": version.design_version}
+            "design_version": version.design_version, "repairs": list(version.repairs)}
 
 
 def _commit(folder: Path, manifest: dict[str, Any]) -> None:
@@ -270,7 +273,7 @@ def load_version(folder: Path, entry: dict[str, Any]) -> ShowVersion:
             trajectories=Trajectories.from_arrays(_read_npz(vdir / "trajectories.npz")),
             report=SafetyReport.from_dict(_read_json(vdir / "certificate.json")),
             note=entry.get("note", ""), created=entry.get("created", ""),
-            design_version=entry.get("design_version"))
+            design_version=entry.get("design_version"), repairs=tuple(entry.get("repairs", ())))
     except (KeyError, TypeError) as exc:
         raise ShowError(f"{vdir}: incomplete or from another version of swarmgpt ({exc})") from None
 

@@ -288,7 +288,7 @@ class _Composer:
             return (actions_schema(REGISTRY, n, part.grid),
                     _ANSWER_OVERHEAD + _TOKENS_PER_ACTION * max(4, len(part.grid)))
         beats = part.grid[1:]
-        return (waypoints_schema(n, beats, self.config.arena.lo, self.config.arena.hi),
+        return (waypoints_schema(n, beats, self.config.flight_arena.lo, self.config.flight_arena.hi),
                 _ANSWER_OVERHEAD + len(beats) * (n * _TOKENS_PER_POINT + 12))
 
     def current_of(self, part: Part, choreography: Choreography) -> str:

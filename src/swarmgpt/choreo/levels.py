@@ -73,7 +73,7 @@ def _flies(primitive: Any, values: Mapping[str, Any], start: np.ndarray, duratio
         return False
     return bool(np.all(limits.peak_speed <= config.limits.v_max)
                 and np.all(limits.peak_acceleration <= config.limits.a_max)
-                and np.all(limits.low >= config.arena.lo) and np.all(limits.high <= config.arena.hi))
+                and np.all(limits.low >= config.flight_arena.lo) and np.all(limits.high <= config.flight_arena.hi))
 
 
 def _thin(values: list[Any], keep: int) -> list[Any]:

@@ -141,7 +141,7 @@ def limits(config: SwarmConfig, analysis: MusicAnalysis, every: int) -> str:
     """The room, the top speed as a distance per grid step, and the spacing."""
     interval = float(np.median(np.diff(analysis.beat_times))) if analysis.n_beats > 1 else 0.5
     step = config.limits.v_max * interval * every
-    lo, hi = config.arena.min, config.arena.max
+    lo, hi = config.flight_arena.min, config.flight_arena.max
     return (f"Room: x {_number(lo[0])}..{_number(hi[0])}, y {_number(lo[1])}..{_number(hi[1])}, "
             f"z {_number(lo[2])}..{_number(hi[2])} m. Top speed {_number(config.limits.v_max)} m/s: "
             f"at most {_number(step)} m from one listed beat (every {every} beat(s)) to the next. "

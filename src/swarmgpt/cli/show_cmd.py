@@ -61,6 +61,14 @@ def certificate_table(report: SafetyReport, title: str, hints: Sequence[str] = (
     table.add_row("arena overshoot", f"{report.arena_overshoot_m:.3f} m")
     table.add_row("worst beat miss", f"{report.max_waypoint_error_m * 100:.1f} cm")
     table.add_row("mean deviation", f"{report.mean_deviation_m * 100:.1f} cm from the design")
+    for name, phase in report.phases.items():
+        closest = phase["min_scaled_distance"]
+        gap = phase["min_vertical_gap_m"]
+        table.add_row(name, f"{phase['start_s']:.2f} .. {phase['end_s']:.2f} s, certified with the show: "
+                            f"min scaled distance {'—' if closest is None else f'{closest:.3f}'}, "
+                            + ("no drone above another" if gap is None else
+                               f"closest stacked pair {gap:.2f} m apart vertically (envelope "
+                               f"{phase['vertical_envelope_m']:.2f} m)"))
     for violation in report.violations[:10]:
         table.add_row(f"[red]{violation.kind}[/]", violation.message)
     if len(report.violations) > 10:
@@ -101,6 +109,8 @@ def print_summary(show: Show, started: float, timings: dict[str, float]) -> None
 
     hints = crowding_hints(version.trajectories, version.report, show.config)
     console.print(certificate_table(version.report, f"{show.folder} · version {version.number}", hints))
+    for line in version.repairs:
+        console.print(f"[yellow]repaired[/] {line}")
     used = sorted({a.primitive for a in choreography.actions})
     design = (f"{len(choreography.actions)} actions ({', '.join(used)})" if choreography.actions
               else f"{len(choreography.waypoints)} waypoint rows")

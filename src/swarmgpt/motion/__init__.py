@@ -8,13 +8,17 @@ Public API::
     parse_choreography(data, analysis, config)       # -> Choreography, or ChoreographyError
     load_choreography(path, analysis, config)
     implied_limits(choreography, analysis, config)   # -> [ActionLimits] peak speed/acc per drone
-    render(choreography, analysis, config, rate_hz=None)  # -> Reference
+    render(choreography, analysis, config, rate_hz=None)  # -> Reference (the song, in the air)
+    ground_to_ground(reference, config)              # -> Reference from liftoff to touchdown
+    repair(choreography, findings, analysis, config)  # -> Repair (more beats where it failed) | None
 """
 
+from swarmgpt.motion.flight import ground_to_ground
 from swarmgpt.motion.path import PrimitiveFailure
 from swarmgpt.motion.registry import REGISTRY, Param, Primitive, registry_for
 from swarmgpt.motion.render import render
+from swarmgpt.motion.repair import Repair, repair
 from swarmgpt.motion.validate import ActionLimits, implied_limits, load_choreography, parse_choreography
 
-__all__ = ["REGISTRY", "Param", "Primitive", "PrimitiveFailure", "ActionLimits", "implied_limits",
-           "load_choreography", "parse_choreography", "registry_for", "render"]
+__all__ = ["REGISTRY", "Param", "Primitive", "PrimitiveFailure", "ActionLimits", "ground_to_ground", "implied_limits",
+           "load_choreography", "parse_choreography", "registry_for", "render", "Repair", "repair"]

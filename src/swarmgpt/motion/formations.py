@@ -26,20 +26,33 @@ TOLERANCE = 1e-9
 STAR_POINTS = 5
 
 
-def assign(start: np.ndarray, targets: np.ndarray) -> np.ndarray:
-    """Optimal assignment of drones to target points, minimising Σ‖start_i − target_σ(i)‖².
+def assign(start: np.ndarray, targets: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
+    """Optimal assignment of drones to target points, minimising Σ‖Θ⁻¹(start_i − target_σ(i))‖².
+
+    Measured in the envelope-scaled space (Θ = 2·radii per axis), where every drone's envelope
+    is the same ball, the minimum-sum-of-squares assignment flown along straight lines with one
+    time law (what a formation does) keeps every pair at least as far apart as start and goal
+    permit, when both are spread by √2 or more (Turpin, Michael, Kumar: CAPT, 2014); plain
+    Euclidean distances give no such guarantee for a taller-than-wide envelope.
 
     Args:
         start: drone positions, shape (n, 3), m.
         targets: points, shape (n, 3), m.
+        theta: Θ per axis, shape (3,), m; None measures in metres.
 
     Returns:
         the target of each drone, shape (n, 3), m (a permutation of ``targets``).
     """
-    cost = ((start[:, None, :] - targets[None, :, :]) ** 2).sum(axis=-1)
+    return targets[assignment(start, targets, theta)]
+
+
+def assignment(start: np.ndarray, targets: np.ndarray, theta: np.ndarray | None = None) -> np.ndarray:
+    """The index of each drone's target in :func:`assign`'s optimal assignment, shape (n,)."""
+    scale = np.ones(3) if theta is None else np.asarray(theta, dtype=float)
+    cost = (((start[:, None, :] - targets[None, :, :]) / scale) ** 2).sum(axis=-1)
     rows, cols = linear_sum_assignment(cost)
-    out = np.empty_like(targets)
-    out[rows] = targets[cols]
+    out = np.empty(start.shape[0], dtype=int)
+    out[rows] = cols
     return out
 
 
@@ -217,7 +230,7 @@ def _fit_to_arena(points: np.ndarray, start: np.ndarray, config: SwarmConfig) ->
     """Centre ``points`` (shape (n, 3)) over the group's centroid in x, y, moved inward just
     enough to fit the arena; fail with numbers when the shape is larger than the arena or its
     heights leave it."""
-    lo, hi = config.arena.lo, config.arena.hi
+    lo, hi = config.flight_arena.lo, config.flight_arena.hi
     extent = points.max(axis=0) - points.min(axis=0)
     for axis, name in ((0, "x"), (1, "y")):
         if extent[axis] > hi[axis] - lo[axis] + TOLERANCE:
@@ -257,7 +270,7 @@ def _formation_planner(shape: Callable[..., np.ndarray], centred: bool = True):
         if centred:
             points = _fit_to_arena(points, start, config)
         _check_separation(points, config)
-        return straight_path(start, assign(start, points), duration)
+        return straight_path(start, assign(start, points, config.theta), duration)
 
     plan.__doc__ = shape.__doc__
     return plan
@@ -268,12 +281,12 @@ def shape_points(n, params, config) -> np.ndarray:
     points = np.asarray(params["points"], dtype=float).reshape(-1, 3)
     if points.shape[0] != n:
         raise PrimitiveFailure(f"{points.shape[0]} points given for {n} drones")
-    outside = np.any((points < config.arena.lo) | (points > config.arena.hi), axis=1)
+    outside = np.any((points < config.flight_arena.lo) | (points > config.flight_arena.hi), axis=1)
     if outside.any():
         k = int(np.argmax(outside))
         raise PrimitiveFailure(
             f"point {k} {points[k].round(3).tolist()} is outside the arena "
-            f"{list(config.arena.min)}..{list(config.arena.max)}")
+            f"{list(config.flight_arena.min)}..{list(config.flight_arena.max)}")
     return points
 
 

@@ -63,8 +63,8 @@ class Param:
         if not self.arena_axis:
             return self
         axis = "xyz".index(self.arena_axis)
-        low = max(self.minimum, float(config.arena.lo[axis]))
-        high = min(self.maximum, float(config.arena.hi[axis]))
+        low = max(self.minimum, float(config.flight_arena.lo[axis]))
+        high = min(self.maximum, float(config.flight_arena.hi[axis]))
         default = None if self.default is None else min(max(self.default, low), high)
         return dataclasses.replace(self, minimum=low, maximum=high, default=default)
 

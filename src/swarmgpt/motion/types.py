@@ -90,15 +90,22 @@ class Choreography:
 class Reference:
     """What the choreography asks every drone to do, before any safety correction.
 
+    Show time is song time: beat 0 of the song is at t = 0.
+
     Attributes:
         rate_hz: sample rate of ``t``/``pos``/``vel``, Hz.
-        t: sample times, shape (T,), s, ``t[k] = k / rate_hz``, from 0 to the show's end.
+        t: sample times, shape (T,), s, ``t[k] = t[0] + k / rate_hz``: from 0 to the song's end
+            for a choreography alone, from liftoff (t[0] < 0) to after touchdown for a whole
+            flight (:func:`swarmgpt.motion.flight.ground_to_ground`).
         pos: reference positions r_n(t), shape (n_drones, T, 3), m.
         vel: reference velocities, shape (n_drones, T, 3), m/s.
         waypoint_times: beat times with a timed waypoint, shape (W,), s, increasing.
         waypoint_pos: where each drone must be at each waypoint time, shape (n_drones, W, 3), m.
         waypoint_mask: which (drone, waypoint) pairs are enforced, shape (n_drones, W), bool.
-        waypoint_beats: the beat index of each waypoint, shape (W,).
+        waypoint_beats: the beat index of each waypoint, shape (W,); -1 for the take-off
+            and landing waypoints, which belong to no beat.
+        phases: [liftoff, airborne, landing, touchdown] times of a whole flight, shape (4,), s;
+            None for a choreography alone (in the air from start to end).
     """
 
     rate_hz: float
@@ -109,6 +116,7 @@ class Reference:
     waypoint_pos: np.ndarray
     waypoint_mask: np.ndarray
     waypoint_beats: np.ndarray
+    phases: np.ndarray | None = None
 
     @property
     def n_drones(self) -> int:
@@ -116,14 +124,29 @@ class Reference:
 
     @property
     def duration(self) -> float:
-        return float(self.t[-1])
+        """Length of the reference, s."""
+        return float(self.t[-1] - self.t[0])
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The fields as a dict of arrays, for ``np.savez``."""
-        return {f.name: np.asarray(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        return npz_fields(self)
 
     @classmethod
     def from_arrays(cls, arrays: Any) -> "Reference":
-        data = {f.name: np.asarray(arrays[f.name]) for f in dataclasses.fields(cls)}
+        data = from_npz_fields(cls, arrays)
         data["rate_hz"] = float(data["rate_hz"])
         return cls(**data)
+
+
+def npz_fields(record: Any) -> dict[str, np.ndarray]:
+    """A dataclass of arrays as a dict for ``np.savez``; optional fields that are None are left
+    out."""
+    return {f.name: np.asarray(getattr(record, f.name)) for f in dataclasses.fields(record)
+            if getattr(record, f.name) is not None}
+
+
+def from_npz_fields(cls: type, arrays: Any) -> dict[str, Any]:
+    """The fields of ``cls`` read from ``arrays`` (an npz): optional fields (recorded by later
+    versions) may be absent; a missing required field raises KeyError with its name."""
+    return {f.name: np.asarray(arrays[f.name]) for f in dataclasses.fields(cls)
+            if f.name in arrays or f.default is dataclasses.MISSING}

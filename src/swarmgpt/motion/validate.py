@@ -205,7 +205,7 @@ def _limit_problems(item: PlannedAction, config: SwarmConfig) -> list[str]:
         k, note = _worst(limits.peak_acceleration, over)
         value, limit = _versus(limits.peak_acceleration[k], a_max)
         out.append(f"{label} drone {drones[k]} would accelerate at {value} m/s² {when}, limit {limit} m/s²{note}")
-    lo, hi = config.arena.lo, config.arena.hi
+    lo, hi = config.flight_arena.lo, config.flight_arena.hi
     below, above = np.maximum(lo - limits.low, 0.0), np.maximum(limits.high - hi, 0.0)
     overshoot = np.maximum(below, above)  # (k, 3)
     outside = overshoot.max(axis=1) > 1e-9
@@ -267,13 +267,13 @@ def _parse_waypoint(index: int, item: Any, analysis: MusicAnalysis, config: Swar
 
 def _check_row(positions: np.ndarray, label: str, config: SwarmConfig, problems: list[str]) -> None:
     """Arena and separation of one waypoint row (shape (n, 3), m)."""
-    lo, hi = config.arena.lo, config.arena.hi
+    lo, hi = config.flight_arena.lo, config.flight_arena.hi
     outside = np.flatnonzero(np.any((positions < lo) | (positions > hi), axis=1))
     if outside.size:
         d = int(outside[0])
         more = f" ({outside.size} drones outside)" if outside.size > 1 else ""
         problems.append(f"{label}: drone {d} is sent to {_point(positions[d])}, outside the arena "
-                        f"{list(config.arena.min)}..{list(config.arena.max)}{more}")
+                        f"{list(config.flight_arena.min)}..{list(config.flight_arena.max)}{more}")
     if positions.shape[0] < 2:
         return
     scaled = np.linalg.norm((positions[:, None, :] - positions[None, :, :]) / config.theta, axis=-1)

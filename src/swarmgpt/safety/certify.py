@@ -268,6 +268,7 @@ def certify(trajectories: Trajectories, config: SwarmConfig, reference: Referenc
     waypoint_error, deviation = float("nan"), float("nan")
     if reference is not None:
         waypoint_error, deviation = _reference_checks(findings, t, pos, reference)
+    phases = {} if trajectories.phases is None else _ground_phases(t, pos, trajectories.phases, theta)
 
     violations, counts = findings.listed()
     return SafetyReport(
@@ -278,7 +279,30 @@ def certify(trajectories: Trajectories, config: SwarmConfig, reference: Referenc
         max_acceleration_mps2=float(accel.max()), min_thrust_mps2=float(thrust.min()),
         max_thrust_mps2=float(thrust.max()), arena_overshoot_m=overshoot,
         max_waypoint_error_m=waypoint_error, mean_deviation_m=deviation,
-        violations=violations, violation_count=sum(counts.values()))
+        violations=violations, violation_count=sum(counts.values()), phases=phases)
+
+
+def _ground_phases(t: np.ndarray, pos: np.ndarray, phases: np.ndarray, theta: np.ndarray) -> dict[str, dict[str, float]]:
+    """Take-off and landing on their own: the closest pair (scaled distance) and the smallest
+    vertical gap between drones stacked within each other's horizontal envelope (the downwash
+    case), in each phase (None: no pair, or none stacked). Their violations are found with the
+    rest of the show's."""
+    liftoff, airborne, landing, touchdown = (float(v) for v in phases)
+    out = {}
+    for name, (a, b) in (("take-off", (liftoff, airborne)), ("landing", (landing, touchdown))):
+        window = (t >= a - 1e-9) & (t <= b + 1e-9)
+        points = pos[:, window]
+        closest, _, _ = _pair_sweep(points, theta, 0.0)
+        horizontal = np.array([theta[0], theta[1], np.inf])
+        _, _, stacked = _pair_sweep(points, horizontal, 1.0)
+        gap = None  # no pair stacked
+        if stacked.size:
+            k, i, j = (stacked[:, c].astype(int) for c in range(3))
+            gap = float(np.abs(points[i, k, 2] - points[j, k, 2]).min())
+        out[name] = {"start_s": a, "end_s": b,
+                     "min_scaled_distance": float(closest) if np.isfinite(closest) else None,
+                     "min_vertical_gap_m": gap, "vertical_envelope_m": float(theta[2])}
+    return out
 
 
 def _sample(t: np.ndarray, pos: np.ndarray, times: np.ndarray) -> np.ndarray:
@@ -302,9 +326,12 @@ def _reference_checks(findings: _Findings, t, pos, reference: Reference) -> tupl
         for drone, w in np.argwhere(miss > WAYPOINT_TOLERANCE_M):
             at = float(reference.waypoint_times[w])
             value = float(miss[drone, w])
+            beat = int(reference.waypoint_beats[w])
+            what = f"beat {beat}" if beat >= 0 else (
+                "the end of its take-off" if at < 0 else "its landing spot")
             findings.add(Violation("waypoint", (int(drone),), at, at, value, WAYPOINT_TOLERANCE_M,
-                                   f"drone {drone} misses beat {int(reference.waypoint_beats[w])} "
-                                   f"at {at:.2f} s by {value:.3f} m > {WAYPOINT_TOLERANCE_M} m"))
+                                   f"drone {drone} misses {what} at {at:.2f} s by {value:.3f} m > "
+                                   f"{WAYPOINT_TOLERANCE_M} m"))
     flown_at_ref = _sample(t, pos, np.asarray(reference.t, dtype=float))
     deviation = float(np.linalg.norm(flown_at_ref - reference.pos, axis=-1).mean())
     return error, deviation

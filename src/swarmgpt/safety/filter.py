@@ -230,7 +230,7 @@ def _check_inputs(reference: Reference, config: SwarmConfig) -> None:
             f"{reference.waypoint_mask.shape}, expected ({n}, {W}, 3) and ({n}, {W})")
     if not np.all(np.isfinite(reference.waypoint_pos[reference.waypoint_mask])):
         raise SafetyInputError("reference: an enforced waypoint is not a finite position")
-    pos = config.positions
+    pos = np.asarray(reference.pos[:, 0], dtype=float)
     outside = np.where(np.any((pos < config.arena.lo) | (pos > config.arena.hi), axis=1))[0]
     if outside.size:
         i = int(outside[0])
@@ -240,11 +240,12 @@ def _check_inputs(reference: Reference, config: SwarmConfig) -> None:
 
 
 def _control_rate_reference(reference: Reference, rate_hz: float) -> np.ndarray:
-    """Reference positions at the control rate, shape (N, S, 3), S = duration·rate + 1."""
+    """Reference positions at the control rate from ``reference.t[0]``, shape (N, S, 3),
+    S = duration·rate + 1."""
     n_steps = int(round(reference.duration * rate_hz)) + 1
     if abs(reference.rate_hz - rate_hz) < 1e-9 and n_steps == reference.pos.shape[1]:
         return np.asarray(reference.pos, dtype=float)
-    times = np.arange(n_steps) / rate_hz
+    times = float(reference.t[0]) + np.arange(n_steps) / rate_hz
     out = np.empty((reference.n_drones, n_steps, 3))
     for n in range(reference.n_drones):
         for a in range(3):
@@ -261,7 +262,7 @@ def _step_inputs_builder(reference: Reference, ref_pos: np.ndarray, settings: So
     half = np.arange(1, K + 1) / 2.0
     half_lo = np.floor(half).astype(int)
     half_frac = (half - half_lo)[None, :, None]
-    wp_times = np.asarray(reference.waypoint_times, dtype=float)
+    wp_times = np.asarray(reference.waypoint_times, dtype=float) - float(reference.t[0])
     wp_pos = np.asarray(reference.waypoint_pos, dtype=float)
     wp_mask = np.asarray(reference.waypoint_mask, dtype=bool)
     n = ref_pos.shape[0]
@@ -292,8 +293,10 @@ def filter_reference(reference: Reference, config: SwarmConfig, progress: Progre
     """Make a reference safe: the distributed receding-horizon safety filter (DESIGN §6).
 
     Args:
-        reference: what the choreography asks for (positions at any rate; waypoints at beat times).
-        config: the swarm (start positions, arena, envelope, limits, filter settings).
+        reference: what the choreography asks for (positions at any rate from ``t[0]``, which
+            may be < 0 for a take-off before the song; waypoints at beat times). The drones start
+            where it starts, at rest.
+        config: the swarm (arena, envelope, limits, filter settings).
         progress: called as ``progress(step, n_steps)`` after every control step.
 
     Returns:
@@ -311,10 +314,11 @@ def filter_reference(reference: Reference, config: SwarmConfig, progress: Progre
     ref_pos = _control_rate_reference(reference, config.filter.rate_hz)
     inputs_at, n_steps = _step_inputs_builder(reference, ref_pos, settings)
 
-    state = initial_state(data, np.asarray(config.positions, dtype=float), inputs_at(0).track)
+    start = np.asarray(reference.pos[:, 0], dtype=float)
+    state = initial_state(data, start, inputs_at(0).track)
     n = config.n_drones
     knots = np.empty((n, n_steps + 1, 3))
-    knots[:, 0] = config.positions
+    knots[:, 0] = start
     applied = np.empty((n, n_steps, 3, 2))
     iterations = np.empty((n_steps, n), dtype=int)
     converged = np.empty((n_steps, n), dtype=bool)
@@ -338,7 +342,8 @@ def filter_reference(reference: Reference, config: SwarmConfig, progress: Progre
     pos, vel, acc = dense_from_knots(padded, settings.dt, samples_per_step)
     rate = samples_per_step / settings.dt
     return Trajectories(
-        rate_hz=rate, t=np.arange(pos.shape[1]) / rate, pos=pos, vel=vel, acc=acc,
+        rate_hz=rate, t=float(reference.t[0]) + np.arange(pos.shape[1]) / rate, pos=pos, vel=vel, acc=acc,
         control_rate_hz=float(config.filter.rate_hz),
         ref_pos=applied[:, :, :, 0].copy(), ref_vel=applied[:, :, :, 1].copy(),
-        iterations=iterations, converged=converged, residual=residual, fallback=fallback, crowded=crowded)
+        iterations=iterations, converged=converged, residual=residual, fallback=fallback, crowded=crowded,
+        phases=None if reference.phases is None else np.asarray(reference.phases, dtype=float))

@@ -94,6 +94,14 @@ BOX_MARGIN = 0.02  # m
 MAX_WAYPOINT_SLOTS = 3
 
 
+def _box_floor(config: SwarmConfig) -> tuple[float, float, float]:
+    """The box's lower corner: the arena's less the margin, except that the floor admits the
+    ground spots (a drone stands there before take-off and after landing)."""
+    lo = [float(v) + BOX_MARGIN for v in config.arena.min]
+    lo[2] = min(lo[2], float(config.ground[:, 2].min()))
+    return tuple(lo)  # type: ignore[return-value]
+
+
 def solver_settings(config: SwarmConfig) -> SolverSettings:
     """Tightened limits and solver settings for ``config``."""
     f = config.filter
@@ -102,7 +110,7 @@ def solver_settings(config: SwarmConfig) -> SolverSettings:
     return SolverSettings(
         horizon=int(f.horizon), dt=1.0 / float(f.rate_hz), max_iterations=int(f.max_iterations),
         max_neighbours=int(f.max_neighbours), max_waypoints=MAX_WAYPOINT_SLOTS,
-        box_lo=tuple(float(v) + BOX_MARGIN for v in config.arena.min),
+        box_lo=_box_floor(config),
         box_hi=tuple(float(v) - BOX_MARGIN for v in config.arena.max),
         theta=theta,  # type: ignore[arg-type]
         v_max=lim.v_max * (1 - SPEED_MARGIN),

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from swarmgpt.errors import SwarmGPTError
+from swarmgpt.motion.types import from_npz_fields, npz_fields
 
 
 class SafetyInputError(SwarmGPTError):
@@ -37,6 +38,9 @@ class Trajectories:
         crowded: where more drones were near a drone than the filter constrains
             (``[filter] max_neighbours``), shape (S, n_drones), bool; None for trajectories
             saved before it was recorded.
+        phases: [liftoff, airborne, landing, touchdown] times of a ground-to-ground flight,
+            shape (4,), s (the reference's); None for a show flown only in the air. ``t`` then
+            runs from liftoff (t[0] < 0: the song starts at t = 0) to after touchdown.
     """
 
     rate_hz: float
@@ -52,6 +56,7 @@ class Trajectories:
     residual: np.ndarray
     fallback: np.ndarray
     crowded: np.ndarray | None = None
+    phases: np.ndarray | None = None
 
     @property
     def n_drones(self) -> int:
@@ -59,14 +64,11 @@ class Trajectories:
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The fields as a dict of arrays, for ``np.savez`` (``trajectories.npz``)."""
-        return {f.name: np.asarray(getattr(self, f.name)) for f in dataclasses.fields(self)
-                if getattr(self, f.name) is not None}
+        return npz_fields(self)
 
     @classmethod
     def from_arrays(cls, arrays: Any) -> "Trajectories":
-        # Optional fields (recorded by later versions) may be absent; required ones may not.
-        data = {f.name: np.asarray(arrays[f.name]) for f in dataclasses.fields(cls)
-                if f.name in arrays or f.default is dataclasses.MISSING}
+        data = from_npz_fields(cls, arrays)
         data["rate_hz"] = float(data["rate_hz"])
         data["control_rate_hz"] = float(data["control_rate_hz"])
         return cls(**data)
@@ -126,6 +128,11 @@ class SafetyReport:
     on_beat: bool = True
     #: Failing intervals per kind (all of them, listed or not).
     counts: dict[str, int] = dataclasses.field(default_factory=dict)
+    #: Take-off and landing of a ground-to-ground show on their own ({"take-off": {...},
+    #: "landing": {...}} with start_s, end_s, min_scaled_distance, min_vertical_gap_m between
+    #: drones stacked within each other's horizontal envelope, vertical_envelope_m); empty for a
+    #: show flown only in the air.
+    phases: dict[str, dict[str, float]] = dataclasses.field(default_factory=dict)
 
     @property
     def certified(self) -> bool:

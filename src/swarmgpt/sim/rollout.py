@@ -194,6 +194,23 @@ def _check(trajectories: Trajectories, config: SwarmConfig) -> None:
             raise SimulationError(f"trajectories.{name}: contains NaN or infinite values")
 
 
+#: A drone whose trajectory is this close to a ground spot stands there (touches the floor) by
+#: design.
+STANDING_M = 0.05
+
+
+def _standing(contact: Contact, t: np.ndarray, ref_pos: np.ndarray, config: SwarmConfig) -> bool:
+    """Whether ``contact`` is a drone on the floor (``world``) where its trajectory stands on a
+    ground spot (before take-off, after landing): expected, not a collision. A drone that meets
+    the floor anywhere else crashed. ``ref_pos`` (N, T, 3) at times ``t`` (T,)."""
+    if "world" not in contact.bodies:
+        return False
+    drone = next(b for b in contact.bodies if b != "world")
+    n = int(drone.split(":")[1])
+    k = min(int(np.searchsorted(t, contact.t)), t.size - 1)
+    return bool(np.linalg.norm(config.ground - ref_pos[n, k], axis=1).min() <= STANDING_M)
+
+
 def simulate(trajectories: Trajectories, config: SwarmConfig, progress: Progress | None = None,
              compensate_z: bool = True) -> SimResult:
     """Fly ``trajectories`` in crazyflow and measure how well the drones follow them.
@@ -268,9 +285,14 @@ def simulate(trajectories: Trajectories, config: SwarmConfig, progress: Progress
     wall = time.perf_counter() - started
 
     error = np.linalg.norm(pos - ref_pos, axis=-1)
-    contacts = sorted({Contact(float(t[k + 1]), tuple(sorted((simulator.geom_body[g1],
-                                                               simulator.geom_body[g2]))))
-                       for k, g1, g2 in touching}, key=lambda c: (c.t, c.bodies))
+    found = sorted({Contact(float(t[k + 1]), tuple(sorted((simulator.geom_body[g1],
+                                                            simulator.geom_body[g2]))))
+                    for k, g1, g2 in touching}, key=lambda c: (c.t, c.bodies))
+    contacts = [c for c in found if not _standing(c, t, ref_pos, config)]
+    if len(contacts) < len(found):
+        notes.append(f"{len(found) - len(contacts)} contact samples of drones standing on the floor "
+                     f"where the show has them on the ground (before take-off, after landing); "
+                     f"not counted as contacts")
     if progress is not None:
         progress(1.0, f"simulated {t[-1] - t[0]:.1f} s: mean tracking error "
                       f"{error.mean() * 100:.1f} cm, {len(contacts)} contact samples")

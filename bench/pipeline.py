@@ -1,0 +1,129 @@
+"""Benchmark of the whole pipeline at scale: song + prompt -> a certified, ground-to-ground show.
+
+For every song × swarm size × prompt it runs ``pipeline.create_from_prompt`` with the embedded
+model (or the endpoint in ``OPENAI_BASE_URL``) and prints one JSON object: per run whether the
+show is safe to fly, on the beat, certified; its violations per kind; the repairs the motion
+stage made; seconds per stage; the take-off and landing figures; and a summary (share certified
+per size, mean seconds per stage). With ``--baseline REV`` the same runs go through the package
+as it was at git revision REV too (bench/baseline.py), in the same process, and the summary
+compares the two.
+
+Songs: the bundled demo song and songs of contrasting character rendered from MIDI through
+fluidsynth (tests/songs.py: ``dance_128`` lively, ``ballad_72`` slow).
+
+    .venv/bin/python bench/pipeline.py --sizes 10 50 200 --prompts 3 --songs demo dance_128 ballad_72
+    .venv/bin/python bench/pipeline.py --sizes 10 --prompts 1 --songs demo --baseline 770bcc4
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("SCIPY_ARRAY_API", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the test songs
+
+from swarmgpt import music, pipeline  # noqa: E402
+from swarmgpt.config import load_config  # noqa: E402
+
+PROMPTS = (
+    "A calm, floating opening; build up through the verse; an explosive chorus with spirals and "
+    "fast turns; a gentle, slow ending.",
+    "Design a drone show that fits this music.",
+    "Start in a wide circle, then big waves and a grid in the middle, end in a star.",
+)
+
+
+def song_path(name: str) -> Path:
+    if name == "demo":
+        return music.demo_song_path()
+    import songs  # tests/songs.py: MIDI written by the project, rendered through fluidsynth
+
+    return songs.render(songs.SONGS[name]())
+
+
+def run(package, song: Path, drones: int, prompt: str, seed: int) -> dict:
+    """One create; ``package`` is today's swarmgpt or a baseline revision of it."""
+    config = package.config.load_config(drones=drones)
+    timings: dict[str, float] = {}
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory() as folder:
+        try:
+            show = package.pipeline.create_from_prompt(song, config, prompt, Path(folder) / "show",
+                                                       seed=seed, timings=timings)
+        except Exception as exc:  # a design that failed is a result too
+            return {"error": f"{type(exc).__name__}: {exc}"[:300], "wall_s": round(time.perf_counter() - started, 1)}
+        report = show.current.report
+        counts: dict[str, int] = {}
+        for v in report.violations:
+            counts[v.kind] = counts.get(v.kind, 0) + 1
+        return {
+            "safe": bool(report.safe), "on_beat": bool(getattr(report, "on_beat", report.safe)),
+            "certified": bool(getattr(report, "certified", report.safe)),
+            "violations": getattr(report, "counts", counts),
+            "repairs": list(getattr(show.current, "repairs", ())),
+            "min_scaled_distance": round(report.min_scaled_distance, 3),
+            "max_speed_mps": round(report.max_speed_mps, 3),
+            "max_waypoint_error_m": round(report.max_waypoint_error_m, 3),
+            "phases": getattr(report, "phases", {}),
+            "seconds": {k: round(v, 1) for k, v in timings.items()},
+            "wall_s": round(time.perf_counter() - started, 1),
+        }
+
+
+def summary(runs: list[dict]) -> dict:
+    out: dict = {}
+    for size in sorted({r["drones"] for r in runs}):
+        mine = [r for r in runs if r["drones"] == size]
+        done = [r for r in mine if "error" not in r]
+        stages: dict[str, float] = {}
+        for r in done:
+            for k, v in r["seconds"].items():
+                stages[k] = stages.get(k, 0.0) + v / len(done)
+        out[str(size)] = {"runs": len(mine), "certified": sum(r.get("certified", False) for r in mine),
+                          "safe": sum(r.get("safe", False) for r in mine),
+                          "failed_designs": len(mine) - len(done),
+                          "repaired": sum(bool(r.get("repairs")) for r in done),
+                          "mean_seconds": {k: round(v, 1) for k, v in stages.items()}}
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--songs", nargs="+", default=["demo", "dance_128", "ballad_72"])
+    parser.add_argument("--sizes", nargs="+", type=int, default=[10, 50, 200])
+    parser.add_argument("--prompts", type=int, default=len(PROMPTS), help="how many of the prompts")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--baseline", default=None, help="git revision to run side by side")
+    args = parser.parse_args()
+
+    import swarmgpt
+
+    packages = {"today": swarmgpt}
+    if args.baseline:
+        from baseline import load_baseline
+
+        packages[args.baseline] = load_baseline(args.baseline)
+    results = {name: [] for name in packages}
+    for song in args.songs:
+        path = song_path(song)
+        for drones in args.sizes:
+            for prompt in PROMPTS[:args.prompts]:
+                for name, package in packages.items():
+                    result = {"song": song, "drones": drones, "prompt": prompt[:40],
+                              **run(package, path, drones, prompt, args.seed)}
+                    results[name].append(result)
+                    print(json.dumps({name: result}), file=sys.stderr, flush=True)
+    print(json.dumps({"machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+                      "summary": {name: summary(r) for name, r in results.items()},
+                      "runs": results}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
