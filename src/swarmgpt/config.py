@@ -401,7 +401,13 @@ def validate(config: SwarmConfig, source: str = "config") -> None:
         raise ConfigError(f"{source}: need at least one drone with [x, y, z], got shape {pos.shape}")
     _check_layout(pos, config.arena, config, "starts at", "start", source)
     ground = config.ground
-    _check_layout(ground, config.arena, config, "stands (on the ground) at", "stand on the ground", source)
+    try:
+        _check_layout(ground, config.arena, config, "stands (on the ground) at", "stand on the ground", source)
+    except ConfigError as exc:
+        if config.ground_positions is not None:
+            raise
+        raise ConfigError(f"{exc}: the default ground spots lie below the start positions; give "
+                          "each drone its own spot in [swarm] ground") from None
     air = np.column_stack([ground[:, :2], pos[:, 2]])
     low = np.flatnonzero(air[:, 2] <= ground[:, 2])
     if low.size:

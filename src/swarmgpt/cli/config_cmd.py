@@ -24,7 +24,13 @@ def config(
     cfg = load_config(path, drones=drones)
     table = Table(title=f"swarm config: {path or 'defaults'}", show_header=False)
     table.add_row("drones", str(cfg.n_drones))
-    table.add_row("arena", f"{list(cfg.arena.min)} .. {list(cfg.arena.max)} m")
+    table.add_row("arena", f"{list(cfg.arena.min)} .. {list(cfg.arena.max)} m (floor at z = "
+                           f"{cfg.arena.min[2]:g} m; the choreography keeps above "
+                           f"{cfg.flight_arena.min[2]:g} m)")
+    lo, hi = cfg.ground.min(axis=0), cfg.ground.max(axis=0)
+    table.add_row("ground", f"take-off and landing spots x {lo[0]:g}..{hi[0]:g}, y {lo[1]:g}..{hi[1]:g}, "
+                            f"z {lo[2]:g}..{hi[2]:g} m"
+                            + ("" if cfg.ground_positions is not None else " (below the start layout)"))
     rx, ry, rz = cfg.radii
     table.add_row("envelope radii", f"{list(cfg.radii)} m per drone: centres keep {2 * rx:g} m "
                                     f"side by side, {2 * rz:g} m one above the other")
