@@ -2,7 +2,8 @@
 
 ``export_all`` writes any of :data:`FORMATS` into one folder::
 
-    OUT/crazyswarm/     cfN_partK.csv, crazyflies.yaml, fly_show.py, README.md, manifest.json
+    OUT/crazyswarm/     cfN_partK.csv, crazyflies.yaml, fly_show.py + show.json, README.md,
+                        manifest.json
     OUT/show.skyc       Skybrush show (trajectories, lights, cues, the song)
     OUT/setpoints.csv   t,drone,x,y,z,vx,vy,vz,ax,ay,az,yaw at the control rate
     OUT/lights.csv      t,drone,r,g,b cue table

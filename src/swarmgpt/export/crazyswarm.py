@@ -1,16 +1,27 @@
-"""Crazyswarm2 / Crazyflie export: 7th-order polynomial trajectories, ``crazyflies.yaml`` and a
-short flight script.
+"""Crazyswarm2 / Crazyflie export: 7th-order polynomial trajectories, ``crazyflies.yaml``, and
+``fly_show.py`` that flies them from the ground and back to it.
 
-Each drone's dense certified trajectory becomes a piecewise degree-7 polynomial whose pieces
-match position, velocity, acceleration and jerk at every join (Hermite pieces on knots chosen so
-that the fit stays within ``tol`` of every dense sample). Rows are written in the layout of
-Crazyswarm's ``uav_trajectory`` CSV: ``duration`` then 8 coefficients, lowest power first, for
-x, y, z and yaw, each piece in its own local time 0..duration. Trajectories are absolute (world
-frame): start them with ``relative=False``.
+Each drone's dense certified trajectory (take-off and landing included: it starts and ends on
+the ground) becomes a piecewise degree-7 polynomial whose pieces match position, velocity,
+acceleration and jerk at every join (Hermite pieces on knots chosen so that the fit stays within
+``tol`` of every dense sample). Rows are written in the layout of Crazyswarm's ``uav_trajectory``
+CSV: ``duration`` then 8 coefficients, lowest power first, for x, y, z and yaw, each piece in its
+own local time 0..duration. Trajectories are absolute (world frame): ``relative=False``.
 
-The Crazyflie keeps at most 31 pieces in its trajectory memory. A drone whose fit needs more is
-split into parts of at most 15 pieces, so that the part in flight and the next one fit side by
-side (offsets 0 and 15) and the script can upload part k + 1 while part k flies.
+Uploads. The Crazyflie keeps at most 31 pieces (4096 B of 132-B poly4d pieces, firmware
+``crtp_commander_high_level.c``). A show is written as *one* upload per drone whenever every
+drone fits in 31 pieces at ``tol``, or at a coarser tolerance up to ``single_upload_tol``: then
+nothing is uploaded in flight, which both Crazyswarm2 backends fly. Only a show that does not fit
+is split into parts of at most 15 pieces whose boundaries are the same show times for every
+drone, so that one broadcast ``startTrajectory`` starts each part on all drones at once, and the
+next part is uploaded into the other half of the memory (piece offset 15) while one flies. That
+needs the C++ server: Crazyswarm2's cflib server writes every upload at byte 0 whatever the
+offset (``crazyflie_server_py/crazyflie_server.py``, the upload callback), over the part in
+flight. ``CrazyswarmExport.backends`` says which backends can fly an export.
+
+Upstream's ``Trajectory.loadcsv`` reads a file with ``np.loadtxt`` without ``ndmin=2``, so a file
+with one piece cannot be read: every file holds at least two (a lone piece is cut in exact
+halves).
 """
 
 from __future__ import annotations
@@ -18,34 +29,54 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
+import shutil
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
+from swarmgpt.atomic import atomic_folder
 from swarmgpt.config import SwarmConfig
 from swarmgpt.errors import ExportError
 from swarmgpt.export import piecewise
-from swarmgpt.atomic import atomic_folder
+from swarmgpt.export.ground import require_ground_to_ground, song_start
 from swarmgpt.safety.types import Trajectories
 
 DEGREE = 7
 MEMORY_PIECES = 31  # uncompressed pieces in the Crazyflie's 4 kB trajectory memory
-PART_PIECES = 15  # pieces per part when a drone needs more than MEMORY_PIECES (double buffer)
+PART_PIECES = 15  # pieces per part of a show split into uploads (two parts side by side)
+MIN_PIECES = 2  # upstream loadcsv cannot read a one-row file
 HEADER = "duration," + "".join(f"{axis}^{k}," for axis in ("x", "y", "z", "yaw") for k in range(8))
+FLY_SHOW = Path(__file__).resolve().parent.parent / "data" / "crazyswarm" / "fly_show.py"
 _PART_NAME = re.compile(r"cf(\d+)_part(\d+)\.csv$")
+#: Tolerances tried, as multiples of ``tol``, to fit every drone in one upload.
+_COARSER = (1.0, 1.5, 2.0, 3.0, 4.0)
 
 
 @dataclasses.dataclass(frozen=True)
 class CrazyswarmExport:
-    """What :func:`write` wrote: the folder, every drone's part files (in order), pieces per
-    drone, and the largest distance between the polynomials and the dense trajectory (m)."""
+    """What :func:`write` wrote.
+
+    Attributes:
+        folder: the folder.
+        parts: every drone's part files, in flight order.
+        pieces: pieces per drone (all parts).
+        part_starts: show time at which each part starts, the same for every drone, shape (K,), s.
+        max_fit_error_m: largest distance between the polynomials, evaluated in float32 as the
+            Crazyflie does, and the dense trajectory, m.
+        tol_m: the tolerance the fit was made to, m.
+        start_time: show time of the first sample (the take-off begins), s.
+        backends: the Crazyswarm2 server backends that can fly it ("cpp", "cflib").
+    """
 
     folder: Path
     parts: tuple[tuple[Path, ...], ...]
     pieces: tuple[int, ...]
+    part_starts: tuple[float, ...]
     max_fit_error_m: float
+    tol_m: float
     start_time: float
+    backends: tuple[str, ...]
 
 
 def robot_name(drone: int) -> str:
@@ -59,9 +90,60 @@ def jerk(t: np.ndarray, acc: np.ndarray) -> np.ndarray:
 
 
 def fit_drone(t: np.ndarray, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, tol: float,
-              max_piece_s: float) -> piecewise.Pieces:
+              max_piece_s: float = np.inf) -> piecewise.Pieces:
     """Degree-7 pieces for one drone's dense samples (each (T, 3)); see the module docstring."""
-    return piecewise.fit(t, np.stack([pos, vel, acc, jerk(t, acc)]), tol, max_piece_s)
+    return piecewise.fit(t, _derivatives(t, pos, vel, acc), tol, max_piece_s)
+
+
+def _derivatives(t: np.ndarray, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> np.ndarray:
+    return np.stack([pos, vel, acc, jerk(t, acc)])
+
+
+def _at_least_two(pieces: piecewise.Pieces) -> piecewise.Pieces:
+    while pieces.n_pieces < MIN_PIECES:
+        pieces = piecewise.halve(pieces, int(np.argmax(pieces.duration)))
+    return pieces
+
+
+def part_bounds(t: np.ndarray, derivatives: Sequence[np.ndarray], tol: float) -> list[int]:
+    """Sample indices where the parts of a split show begin and end, common to all drones:
+    each part as long as every drone's fit over it needs at most :data:`PART_PIECES` pieces.
+
+    Args:
+        t: sample times (T,), s; derivatives: per drone, shape (4, T, 3) (p, v, a, j).
+
+    Returns:
+        increasing indices from 0 to T − 1.
+    """
+    last, bounds = t.size - 1, [0]
+    while bounds[-1] < last:
+        a = bounds[-1]
+
+        def fits(b: int) -> bool:
+            return all(piecewise.fit(t[a:b + 1], d[:, a:b + 1], tol).n_pieces <= PART_PIECES
+                       for d in derivatives)
+
+        bounds.append(piecewise.longest_prefix(a, last, fits))
+    return bounds
+
+
+def fit_swarm(trajectories: Trajectories, tol: float,
+              single_upload_tol: float) -> tuple[list[list[piecewise.Pieces]], float]:
+    """Every drone's parts (one part each when the whole show fits one upload) and the
+    tolerance used; see the module docstring."""
+    t = np.asarray(trajectories.t, dtype=float)
+    derivatives = [_derivatives(t, trajectories.pos[n], trajectories.vel[n], trajectories.acc[n])
+                   for n in range(trajectories.n_drones)]
+    for scale in _COARSER:
+        attempt = min(tol * scale, max(tol, single_upload_tol))
+        fits = [piecewise.fit(t, d, attempt) for d in derivatives]
+        if max(f.n_pieces for f in fits) <= MEMORY_PIECES:
+            return [[_at_least_two(f)] for f in fits], attempt
+        if attempt >= single_upload_tol:
+            break
+    bounds = part_bounds(t, derivatives, tol)
+    return [[_at_least_two(piecewise.fit(t[a:b + 1], d[:, a:b + 1], tol))
+             for a, b in zip(bounds[:-1], bounds[1:])] for d in derivatives], tol
 
 
 def csv_text(pieces: piecewise.Pieces) -> str:
@@ -142,162 +224,130 @@ def as_trajectories(folder: Path, original: Trajectories) -> Trajectories:
     return dataclasses.replace(original, t=t, pos=pos, vel=vel, acc=acc)
 
 
-def _crazyflies_yaml(starts: np.ndarray) -> str:
-    lines = ["# Crazyswarm2 robot list written by swarmgpt. Replace each uri with your drone's.",
-             "# initial_position: where the drone sits on the floor before takeoff, m.",
+def _crazyflies_yaml(ground: np.ndarray) -> str:
+    """The robot list for Crazyswarm2's ``launch.py`` and both servers (fileversion 3)."""
+    lines = ["# Crazyswarm2 robot list written by swarmgpt: set each uri to your drone's radio address.",
+             "# initial_position: where the drone stands on the floor before take-off (its",
+             "# trajectory's first point), m; the motion-capture tracking starts from it.",
              "fileversion: 3", "robots:"]
-    for n, (x, y, _) in enumerate(starts):
+    for n, (x, y, z) in enumerate(ground):
         lines += [f"  {robot_name(n)}:", "    enabled: true",
                   f"    uri: radio://0/80/2M/E7E7E7E7{n % 256:02X}",
-                  f"    initial_position: [{x:.4f}, {y:.4f}, 0.0]", "    type: cf21"]
-    lines += ["robot_types:", "  cf21:", "    motion_capture:", "      enabled: true",
+                  f"    initial_position: [{x:.4f}, {y:.4f}, {z:.4f}]", "    type: cf21"]
+    lines += ["robot_types:", "  cf21:", "    motion_capture:",
+              "      tracking: librigidbodytracker  # or vendor (your motion capture's own tracking)",
               "      marker: default_single_marker", "      dynamics: default",
-              "    big_quad: false", "    battery:", "      voltage_warning: 3.8",
-              "      voltage_critical: 3.7",
-              "all:", "  firmware_params:", "    commander:", "      enHighLevel: 1",
-              "    stabilizer:", "      estimator: 2  # Kalman", "      controller: 2  # Mellinger"]
+              "    big_quad: false", "    battery:", "      voltage_warning: 3.8  # V",
+              "      voltage_critical: 3.7  # V",
+              "all:", "  firmware_logging:", "    enabled: true", "    default_topics:",
+              "      pose:", "        frequency: 10  # Hz", "      status:",
+              "        frequency: 1  # Hz",
+              "  firmware_params:", "    commander:", "      enHighLevel: 1",
+              "    stabilizer:", "      estimator: 2  # Kalman", "      controller: 2  # Mellinger",
+              "  reference_frame: world", "  broadcasts:", "    num_repeats: 15",
+              "    delay_between_repeats_ms: 1"]
     return "\n".join(lines) + "\n"
 
 
-_FLY_SHOW = '''#!/usr/bin/env python3
-"""Fly the swarmgpt show with Crazyswarm2 (written by swarmgpt; see README.md beside it).
-
-Run it with the Crazyswarm2 server up (ros2 launch crazyflie launch.py) and start the song when
-this script prints GO. Trajectories are absolute: relative=False.
-"""
-
-from pathlib import Path
-
-from crazyflie_py import Crazyswarm
-from crazyflie_py.uav_trajectory import Trajectory
-
-HERE = Path(__file__).resolve().parent
-TAKEOFF_S = 3.0
-GOTO_S = 3.0
-LAND_S = 3.0
-PART_PIECES = {part_pieces}  # a part in flight and the next fit side by side in 31 pieces
-SHOW_S = {show_s!r}
-# robot name -> (start position [m], [(show time the part starts [s], csv file), ...])
-SHOW = {show!r}
-
-
-def load(name):
-    trajectory = Trajectory()
-    trajectory.loadcsv(HERE / name)
-    return trajectory
-
-
-def main():
-    swarm = Crazyswarm()
-    clock = swarm.timeHelper
-    robots = swarm.allcfs.crazyfliesByName
-    parts = {{name: [load(f) for _, f in entry[1]] for name, entry in SHOW.items()}}
-    for name in SHOW:
-        robots[name].uploadTrajectory(1, 0, parts[name][0])
-    for name, (start, _) in SHOW.items():
-        robots[name].takeoff(targetHeight=start[2], duration=TAKEOFF_S)
-    clock.sleep(TAKEOFF_S + 0.5)
-    for name, (start, _) in SHOW.items():
-        robots[name].goTo(start, 0.0, GOTO_S)
-    clock.sleep(GOTO_S + 0.5)
-    events = sorted((t, name, k) for name, entry in SHOW.items() for k, (t, _) in enumerate(entry[1]))
-    print("GO")
-    t0 = clock.time()
-    for t, name, k in events:
-        wait = t0 + t - clock.time()
-        if wait > 0:
-            clock.sleep(wait)
-        robots[name].startTrajectory(k % 2 + 1, timescale=1.0, reverse=False, relative=False)
-        if k + 1 < len(parts[name]):  # fill the other half of the memory while this part flies
-            robots[name].uploadTrajectory((k + 1) % 2 + 1, ((k + 1) % 2) * PART_PIECES,
-                                          parts[name][k + 1])
-    clock.sleep(max(0.0, t0 + SHOW_S - clock.time()) + 1.0)
-    swarm.allcfs.land(targetHeight=0.04, duration=LAND_S)
-    clock.sleep(LAND_S + 0.5)
-
-
-if __name__ == "__main__":
-    main()
-'''
-
-
-def _readme(export: CrazyswarmExport, tol: float, show_s: float) -> str:
-    split = [n for n, parts in enumerate(export.parts) if len(parts) > 1]
+def _readme(export: CrazyswarmExport, show_s: float) -> str:
+    one_upload = len(export.part_starts) == 1
     lines = [
         "# Crazyswarm2 export (swarmgpt)", "",
         "* `cfN_partK.csv`: drone N's trajectory (N counts from 0, as in swarmgpt), part K, in "
         "Crazyswarm's `uav_trajectory` CSV layout: degree-7 pieces, lowest power first, each in "
         "local time 0..duration; position, velocity, acceleration and jerk are continuous at "
-        "every join and across parts.",
-        "* Trajectories are **absolute** world coordinates: call `startTrajectory(..., "
-        "relative=False)` (Crazyswarm2 defaults to relative=True).",
-        f"* The polynomials stay within {tol * 1000:.1f} mm of the certified trajectory (largest "
-        f"measured distance {export.max_fit_error_m * 1000:.2f} mm). Re-certify them with "
-        "`swarmgpt.export.crazyswarm.as_trajectories` + `swarmgpt.safety.certify`.",
-        f"* The show starts at show time {export.start_time:g} s (song time) and lasts "
-        f"{show_s:.2f} s.",
-        f"* The Crazyflie holds at most {MEMORY_PIECES} pieces. Drones needing more are split "
-        f"into parts of at most {PART_PIECES} pieces; `fly_show.py` uploads part K+1 into the "
-        f"free half of the memory while part K flies, and starts each part on time.",
-        "* `crazyflies.yaml`: the robot list (set each `uri`); `fly_show.py`: takeoff, go to the "
-        "start, fly the parts in sequence, land.", "",
+        "every join and across parts. Every file has at least two pieces.",
+        "* Every trajectory starts **on the ground** (its first point is the drone's "
+        "`initial_position` in `crazyflies.yaml`), takes off, flies the show, lands and ends on "
+        "the ground: take-off and landing are part of the certified trajectory.",
+        f"* Show time is song time: the trajectories start at show time {export.start_time:g} s, "
+        f"so **the song starts {-export.start_time:.2f} s after take-off begins** "
+        f"(`fly_show.py` prints SONG then). The flight lasts {show_s:.2f} s.",
+        "* Trajectories are **absolute** world coordinates: `startTrajectory(..., relative=False)` "
+        "(Crazyswarm2 defaults to relative=True).",
+        f"* The polynomials stay within {export.tol_m * 1000:.1f} mm of the certified trajectory "
+        f"(largest distance, evaluated in float32 as the Crazyflie does: "
+        f"{export.max_fit_error_m * 1000:.2f} mm). `swarmgpt export` re-certifies them "
+        "(`certificate.json`).",
+        ("* **One upload per drone** (at most 31 pieces, the Crazyflie's trajectory memory): "
+         "nothing is uploaded in flight, so both server backends fly it (`backend:=cpp` or "
+         "`backend:=cflib`)." if one_upload else
+         f"* **{len(export.part_starts)} parts per drone**, starting at the same show times for "
+         f"every drone ({', '.join(f'{s:g}' for s in export.part_starts)} s); each part has at "
+         f"most {PART_PIECES} pieces and is uploaded into the free half of the memory while the "
+         "previous one flies. **Use the C++ server (`backend:=cpp`)**: Crazyswarm2's cflib "
+         "server writes every upload at byte 0 whatever the piece offset and would overwrite "
+         "the part in flight."),
+        "* `fly_show.py` uploads part 1, starts each part on all drones at once with one "
+        "broadcast `startTrajectory`, and stops the motors when the trajectories end on the "
+        "floor. Ctrl-C aborts to a vertical landing (a drone above another stops one vertical "
+        "envelope above it and hovers for you to land by hand).",
+        "* `crazyflies.yaml`: the robot list (set each `uri`); `show.json`: the data "
+        "`fly_show.py` reads.", "",
         "| drone | pieces | parts |", "|---|---|---|"]
     lines += [f"| {robot_name(n)} | {export.pieces[n]} | "
               f"{', '.join(p.name for p in parts)} |" for n, parts in enumerate(export.parts)]
-    lines += ["", f"Drones split into several uploads: "
-              f"{', '.join(robot_name(n) for n in split) if split else 'none'}."]
     return "\n".join(lines) + "\n"
 
 
 def write(trajectories: Trajectories, config: SwarmConfig, out_dir: Path, tol: float = 0.005,
-          max_piece_s: float = 10.0) -> CrazyswarmExport:
+          single_upload_tol: float = 0.01) -> CrazyswarmExport:
     """Write the Crazyswarm2 folder ``out_dir`` (replaced as a whole, atomically).
 
     Args:
-        trajectories: the certified show (dense ``t``/``pos``/``vel``/``acc``).
+        trajectories: the certified show (dense ``t``/``pos``/``vel``/``acc``), starting and
+            ending on the ground.
         config: the swarm (its size must match).
         out_dir: the folder to create or replace.
         tol: largest allowed distance between the polynomials and the dense samples, m.
-        max_piece_s: longest piece, s.
+        single_upload_tol: coarsest tolerance tried to fit every drone in one upload, m.
 
     Returns:
         the files written and the fit figures.
 
     Raises:
-        ExportError: a swarm-size mismatch or a bad tolerance.
+        ExportError: a swarm-size mismatch, a bad tolerance, or a show that starts or ends in
+            the air.
     """
     if trajectories.n_drones != config.n_drones:
         raise ExportError(f"crazyswarm: trajectories have {trajectories.n_drones} drones, the "
                           f"config {config.n_drones}")
     if not tol > 0:
         raise ExportError(f"crazyswarm: tol must be positive, got {tol}")
+    require_ground_to_ground(trajectories, config, "crazyswarm")
     t = np.asarray(trajectories.t, dtype=float)
     out_dir = Path(out_dir)
-    fits = [fit_drone(t, trajectories.pos[n], trajectories.vel[n], trajectories.acc[n], tol,
-                      max_piece_s) for n in range(trajectories.n_drones)]
-    error = max(float(np.linalg.norm(piecewise.evaluate(f, t) - trajectories.pos[n], axis=-1).max())
-                for n, f in enumerate(fits))
+    drones, used_tol = fit_swarm(trajectories, tol, single_upload_tol)
+    error = max(float(np.linalg.norm(piecewise.evaluate_float32(_concatenate(parts, t[0]), t)
+                                     - trajectories.pos[n], axis=-1).max())
+                for n, parts in enumerate(drones))
+    part_starts = tuple(float(p.start[0]) for p in drones[0])
     show_s = float(t[-1] - t[0])
     with atomic_folder(out_dir) as staging:
-        parts, show = [], {}
-        for n, fitted in enumerate(fits):
-            chunks = [fitted] if fitted.n_pieces <= MEMORY_PIECES else piecewise.split(fitted, PART_PIECES)
-            names = [f"{robot_name(n)}_part{k + 1}.csv" for k in range(len(chunks))]
-            for name, chunk in zip(names, chunks):
-                (staging / name).write_text(csv_text(chunk))
-            parts.append(tuple(out_dir / name for name in names))
-            show[robot_name(n)] = ([round(float(v), 4) for v in trajectories.pos[n, 0]],
-                                   [(round(float(c.start[0] - t[0]), 4), name)
-                                    for c, name in zip(chunks, names)])
-        export = CrazyswarmExport(out_dir, tuple(parts), tuple(f.n_pieces for f in fits), error,
-                                  float(t[0]))
+        files = []
+        for n, parts in enumerate(drones):
+            names = [f"{robot_name(n)}_part{k + 1}.csv" for k in range(len(parts))]
+            for name, part in zip(names, parts):
+                (staging / name).write_text(csv_text(part))
+            files.append(tuple(out_dir / name for name in names))
+        export = CrazyswarmExport(
+            out_dir, tuple(files), tuple(sum(p.n_pieces for p in parts) for parts in drones),
+            part_starts, error, used_tol, float(t[0]),
+            ("cpp", "cflib") if len(part_starts) == 1 else ("cpp",))
         (staging / "crazyflies.yaml").write_text(_crazyflies_yaml(trajectories.pos[:, 0]))
-        (staging / "fly_show.py").write_text(
-            _FLY_SHOW.format(part_pieces=PART_PIECES, show_s=round(show_s, 4), show=show))
-        (staging / "README.md").write_text(_readme(export, tol, show_s))
+        shutil.copyfile(FLY_SHOW, staging / "fly_show.py")
+        (staging / "show.json").write_text(json.dumps({
+            "robots": {robot_name(n): [p.name for p in ps] for n, ps in enumerate(files)},
+            "parts": [[round(s - t[0], 6), round(float(p.duration.sum()), 6)]
+                      for s, p in zip(part_starts, drones[0])],
+            "part_pieces": PART_PIECES, "song_start_s": song_start(trajectories),
+            "duration_s": show_s, "floor_z": float(config.arena.min[2]),
+            "envelope_m": [float(v) for v in config.theta]}, indent=1) + "\n")
+        (staging / "README.md").write_text(_readme(export, show_s))
         (staging / "manifest.json").write_text(json.dumps({
-            "format": "swarmgpt.crazyswarm/1", "start_time": float(t[0]), "duration_s": show_s,
-            "tol_m": tol, "max_fit_error_m": error, "relative": False,
-            "parts": {robot_name(n): [p.name for p in ps] for n, ps in enumerate(parts)}},
+            "format": "swarmgpt.crazyswarm/2", "start_time": float(t[0]), "duration_s": show_s,
+            "tol_m": used_tol, "max_fit_error_m": error, "relative": False,
+            "backends": list(export.backends), "part_starts": list(part_starts),
+            "parts": {robot_name(n): [p.name for p in ps] for n, ps in enumerate(files)}},
             indent=1) + "\n")
     return export

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from math import factorial
+from math import comb, factorial
+from typing import Callable
 
 import numpy as np
 
@@ -82,7 +83,21 @@ def derivative(coeffs: np.ndarray) -> np.ndarray:
     return coeffs[1:] * np.arange(1, coeffs.shape[0])[:, None]
 
 
-def fit(t: np.ndarray, derivatives: np.ndarray, tol: float, max_duration: float) -> Pieces:
+def longest_prefix(a: int, last: int, accepts: Callable[[int], bool]) -> int:
+    """The largest ``b`` in ``a + 1 .. last`` with ``accepts(b)``, assuming that once a span stops
+    being accepted it stays so as it grows (``a + 1`` is always taken): doubling steps, then
+    bisection between the last accepted and the first refused end."""
+    good, step = a + 1, 1
+    while good < last and accepts(min(a + 2 * step, last)):
+        good, step = min(a + 2 * step, last), 2 * step
+    bad = min(a + 2 * step, last + 1)
+    while bad - good > 1:
+        middle = (good + bad) // 2
+        good, bad = (middle, bad) if accepts(middle) else (good, middle)
+    return good
+
+
+def fit(t: np.ndarray, derivatives: np.ndarray, tol: float, max_duration: float = np.inf) -> Pieces:
     """Fit a piecewise Hermite polynomial to dense samples.
 
     Args:
@@ -111,18 +126,12 @@ def fit(t: np.ndarray, derivatives: np.ndarray, tol: float, max_duration: float)
 
     starts, durations, coeffs = [], [], []
     a = 0
-    while a < last:
-        good, step = a + 1, 1  # two neighbouring samples always fit: the ends are exact
-        while good < last and fits(a, min(a + 2 * step, last)):
-            good, step = min(a + 2 * step, last), 2 * step
-        bad = min(a + 2 * step, last + 1)
-        while bad - good > 1:  # the fit grows worse with length: bisect between good and bad
-            middle = (good + bad) // 2
-            good, bad = (middle, bad) if fits(a, middle) else (good, middle)
+    while a < last:  # two neighbouring samples always fit: the ends are exact
+        b = longest_prefix(a, last, lambda end: fits(a, end))
         starts.append(t[a])
-        durations.append(t[good] - t[a])
-        coeffs.append(piece(a, good))
-        a = good
+        durations.append(t[b] - t[a])
+        coeffs.append(piece(a, b))
+        a = b
     return Pieces(np.array(starts), np.array(durations), np.array(coeffs))
 
 
@@ -146,8 +155,27 @@ def evaluate(pieces: Pieces, times: np.ndarray, derivative_order: int = 0) -> np
     return out
 
 
-def split(pieces: Pieces, max_pieces: int) -> list[Pieces]:
-    """Consecutive groups of at most ``max_pieces`` pieces."""
-    return [Pieces(pieces.start[i:i + max_pieces], pieces.duration[i:i + max_pieces],
-                   pieces.coeffs[i:i + max_pieces])
-            for i in range(0, pieces.n_pieces, max_pieces)]
+def halve(pieces: Pieces, index: int) -> Pieces:
+    """The same curve with piece ``index`` cut at its middle into two exact halves."""
+    coeffs, half = pieces.coeffs[index], pieces.duration[index] / 2
+    degree = coeffs.shape[0] - 1
+    # The second half in its own local time: c(τ + half) expanded in powers of τ.
+    shift = np.array([[comb(j, k) * half ** (j - k) if j >= k else 0.0 for j in range(degree + 1)]
+                      for k in range(degree + 1)])
+    second = shift @ coeffs
+    return Pieces(np.insert(pieces.start, index + 1, pieces.start[index] + half),
+                  np.concatenate([pieces.duration[:index], [half, half], pieces.duration[index + 1:]]),
+                  np.concatenate([pieces.coeffs[:index], [coeffs, second], pieces.coeffs[index + 1:]]))
+
+
+def evaluate_float32(pieces: Pieces, times: np.ndarray) -> np.ndarray:
+    """Positions (S, D) at ``times`` (S,) computed as a Crazyflie does: float32 coefficients
+    and local times, Horner's rule in float32 (clamped to the ends like :func:`evaluate`)."""
+    times = np.clip(np.asarray(times, dtype=float), pieces.start[0], pieces.end)
+    index = np.clip(np.searchsorted(pieces.start, times, side="right") - 1, 0, pieces.n_pieces - 1)
+    local = (times - pieces.start[index]).astype(np.float32)[:, None]
+    coeffs = pieces.coeffs.astype(np.float32)
+    out = np.zeros((times.size, coeffs.shape[2]), np.float32)
+    for k in range(coeffs.shape[1] - 1, -1, -1):
+        out = out * local + coeffs[index, k]
+    return out.astype(float)

@@ -4,19 +4,32 @@ A ``.skyc`` is a ZIP archive whose root holds ``show.json``::
 
     {"version": 1,
      "environment": {"type": "indoor"},
-     "meta": {"title": ..., "segments": {"show": [t_start, t_end]}},
-     "media": {"audio": {"url": "audio/<song file>", "mimeType": ...}},   # the song, in the ZIP
+     "meta": {"title": ..., "segments": {"takeoff": [a, b], "show": [b, c], "landing": [c, d]}},
+     "media": {"audio": {"data": {"$ref": "./media/song.mp3"}, "mediaType": "audio/mpeg",
+                         "filename": <the song's file name>}},          # MPEG audio in the ZIP
      "settings": {"cues": {"version": 1, "items": [{"time": t, "name": ...}, ...]},
                   "validation": {"minDistance": m, "maxVelocityXY": m/s, "maxVelocityZ": m/s,
                                  "maxAltitude": m}},
      "swarm": {"drones": [{"type": "generic", "settings": {
-         "name": "cf0", "home": [x, y, z],
-         "trajectory": {"version": 1, "points": [[t, [x, y, z], [control points]], ...]},
+         "name": "cf0", "home": [x, y, z], "landAt": [x, y, z],
+         "trajectory": {"version": 1, "takeoffTime": 0.0, "landingTime": s,
+                        "points": [[t, [x, y, z], [control points]], ...]},
          "lights": {"version": 1, "data": "<base64 light program>"}}}, ...]}}
+
+Times. Skybrush's show clock starts at 0 and a trajectory's point times count from its
+``takeoffTime`` (skybrush-server ``flockwave/server/show/trajectory.py``; skybrush.js
+``show-format/src/trajectory.ts`` shifts the segments by it). swarmgpt's show time is song time,
+with the take-off at t < 0, so every time is shifted by ``−t[0]``: the show clock starts when the
+take-off begins, and the song is encoded with ``−t[0]`` s of silence in front, so that it still
+starts on beat 0. Cues and light programs are shifted alike.
+
+Ground to ground. ``home`` is the first point (on the ground), ``landAt`` and the last point are
+on the ground: skybrush-server takes the firmware's landing height from the last point, so the
+landing that follows the trajectory starts and ends on the floor.
 
 Trajectory points are cubic Bézier segments: each point after the first carries the two inner
 control points of the segment that ends there (fitted as cubic Hermite pieces matching position
-and velocity of the certified trajectory at every knot, within ``tol``). Times are show times, s.
+and velocity of the certified trajectory at every knot, within ``tol``).
 
 The light program uses the ledctrl bytecode Skybrush devices run: ``SET_COLOR`` (0x04) and
 ``FADE_TO_COLOR`` (0x08), each with r, g, b bytes and a duration in 1/50 s frames as an unsigned
@@ -28,7 +41,8 @@ from __future__ import annotations
 import base64
 import dataclasses
 import json
-import mimetypes
+import subprocess
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -36,13 +50,17 @@ import numpy as np
 
 from swarmgpt.config import SwarmConfig
 from swarmgpt.errors import ExportError
-from swarmgpt.export import piecewise
+import imageio_ffmpeg
+
 from swarmgpt.atomic import atomic_file
+from swarmgpt.export import piecewise
+from swarmgpt.export.ground import flight_phases, require_ground_to_ground, song_start
 from swarmgpt.lights.types import LightTrack
 from swarmgpt.music.types import MusicAnalysis
 from swarmgpt.safety.types import Trajectories
 
 LIGHT_FPS = 50
+AUDIO_MEMBER = "media/song.mp3"
 _END, _SET_COLOR, _FADE_TO_COLOR = 0x00, 0x04, 0x08
 
 
@@ -100,15 +118,16 @@ def _varuint(value: int) -> bytes:
             return bytes(out)
 
 
-def light_program(t: np.ndarray, rgb: np.ndarray, tol: float = 4 / 255) -> bytes:
+def light_program(t: np.ndarray, rgb: np.ndarray, tol: float = 4 / 255, lead_s: float = 0.0) -> bytes:
     """Bytecode for one drone's colours ``rgb`` (L, 3) in [0, 1] at ``t`` (L,), s.
 
     Keyframes are kept where a straight fade between them would miss a sample by more than
-    ``tol``; the drone fades linearly between keyframes.
+    ``tol``; the drone fades linearly between keyframes. The program starts ``lead_s`` seconds
+    before ``t[0]`` (the take-off before the song) and shows the first colour until then.
     """
     frames = np.round((t - t[0]) * LIGHT_FPS).astype(int)
     colours = np.round(np.clip(rgb, 0, 1) * 255).astype(int)
-    code = bytearray([_SET_COLOR, *colours[0], *_varuint(0)])
+    code = bytearray([_SET_COLOR, *colours[0], *_varuint(int(round(max(lead_s, 0.0) * LIGHT_FPS)))])
     a, last = 0, t.size - 1
     while a < last:
         b = a + 1
@@ -130,7 +149,8 @@ def decode_light_program(code: bytes) -> tuple[np.ndarray, np.ndarray]:
 
     Returns:
         time of each keyframe (K,), s from the show start; colour (K, 3) in 0..255, the drone
-        fading linearly from one keyframe to the next.
+        fading linearly from one keyframe to the next (the first colour holds until the second
+        keyframe's time, which is the first one's after a lead).
     """
     times, colours, position, clock = [], [], 0, 0
     while position < len(code) and code[position] != _END:
@@ -167,21 +187,63 @@ class SkycShow:
         return [d["settings"] for d in self.show["swarm"]["drones"]]
 
     def positions(self, times: np.ndarray) -> np.ndarray:
-        """Every drone's position at ``times`` (S,) from its Bézier trajectory: (N, S, 3)."""
-        return np.stack([bezier_evaluate(d["trajectory"]["points"], times) for d in self.drones])
+        """Every drone's position at ``times`` (S,) on Skybrush's show clock (point times count
+        from each trajectory's ``takeoffTime``), from its Bézier trajectory: (N, S, 3)."""
+        return np.stack([bezier_evaluate(d["trajectory"]["points"],
+                                         np.asarray(times) - d["trajectory"].get("takeoffTime", 0.0))
+                         for d in self.drones])
 
     def lights(self, drone: int) -> tuple[np.ndarray, np.ndarray]:
         """Decoded light keyframes of ``drone`` (see :func:`decode_light_program`)."""
         return decode_light_program(base64.b64decode(self.drones[drone]["lights"]["data"]))
 
 
-def _cues(analysis: MusicAnalysis | None) -> list[dict]:
+def _cues(analysis: MusicAnalysis | None, offset: float) -> list[dict]:
     if analysis is None:
         return []
-    items = [{"time": float(t), "name": f"beat {i}"} for i, t in enumerate(analysis.beat_times)]
-    items += [{"time": float(s.start), "name": f"section {s.label} ({s.index})"}
+    items = [{"time": float(t) + offset, "name": f"beat {i}"} for i, t in enumerate(analysis.beat_times)]
+    items += [{"time": float(s.start) + offset, "name": f"section {s.label} ({s.index})"}
               for s in analysis.sections]
     return sorted(items, key=lambda c: c["time"])
+
+
+def _segments(trajectories: Trajectories, offset: float) -> dict[str, list[float]]:
+    """Skybrush's show segments on its clock: take-off, show and landing when the show's phases
+    are known, else the whole flight as the show."""
+    t = np.asarray(trajectories.t, dtype=float)
+    phases = flight_phases(trajectories)
+    if phases is None:
+        return {"show": [0.0, float(t[-1] - t[0])]}
+    liftoff, airborne, landing, touchdown = (float(v) + offset for v in phases)
+    return {"takeoff": [liftoff, airborne], "show": [airborne, landing], "landing": [landing, touchdown]}
+
+
+def _landing_time(trajectories: Trajectories, drone: int, offset: float) -> float:
+    """The touchdown on Skybrush's clock, s: the show's when its phases are known, else when the
+    drone comes within 1 cm of where it ends."""
+    phases = flight_phases(trajectories)
+    if phases is not None:
+        return float(phases[3]) + offset
+    z = trajectories.pos[drone, :, 2]
+    aloft = np.flatnonzero(z > z[-1] + 0.01)
+    return float(trajectories.t[aloft[-1] + 1 if aloft.size else -1]) + offset
+
+
+def encode_song(audio_path: Path, out: Path, lead_s: float) -> None:
+    """The song as MPEG audio (MP3, the bundled ffmpeg's libmp3lame) with ``lead_s`` seconds of
+    silence in front of it.
+
+    Raises:
+        ExportError: ffmpeg cannot read or encode the song.
+    """
+    delay_ms = int(round(max(lead_s, 0.0) * 1000))
+    command = [imageio_ffmpeg.get_ffmpeg_exe(), "-nostdin", "-loglevel", "error", "-y", "-i",
+               str(audio_path), "-vn", "-af", f"adelay=delays={delay_ms}:all=1", "-codec:a",
+               "libmp3lame", "-q:a", "3", "-f", "mp3", str(out)]
+    result = subprocess.run(command, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise ExportError(f"skyc: ffmpeg could not encode {audio_path} as MP3: "
+                          f"{result.stderr.strip()[-400:]}")
 
 
 def write(trajectories: Trajectories, config: SwarmConfig, path: Path,
@@ -191,17 +253,18 @@ def write(trajectories: Trajectories, config: SwarmConfig, path: Path,
     """Write a Skybrush ``.skyc`` (atomically) and return its path.
 
     Args:
-        trajectories: the certified show.
-        config: the swarm: home positions, validation limits.
+        trajectories: the certified show, starting and ending on the ground.
+        config: the swarm: validation limits; its arena's floor is the ground.
         path: the file to write.
         analysis: beats and sections become cues (optional).
         lights: each drone's LED track becomes its light program (optional).
-        audio_path: the song, embedded in the archive (optional).
+        audio_path: the song, embedded as MP3 (optional; any format ffmpeg reads).
         title: the show's title.
         tol: largest distance between the Bézier curves and the dense trajectory, m.
 
     Raises:
-        ExportError: a swarm-size mismatch, or a missing audio file.
+        ExportError: a swarm-size mismatch, a show that starts or ends in the air, or a missing
+            or unreadable audio file.
     """
     if trajectories.n_drones != config.n_drones:
         raise ExportError(f"skyc: trajectories have {trajectories.n_drones} drones, the config "
@@ -211,47 +274,61 @@ def write(trajectories: Trajectories, config: SwarmConfig, path: Path,
                           f"{trajectories.n_drones}")
     if audio_path is not None and not Path(audio_path).is_file():
         raise ExportError(f"skyc: audio file {audio_path} does not exist")
+    require_ground_to_ground(trajectories, config, "skyc")
     t = np.asarray(trajectories.t, dtype=float)
+    offset = song_start(trajectories)  # show time + offset = Skybrush's clock
+    clock = t + offset
     drones = []
     for n in range(trajectories.n_drones):
-        settings = {"name": f"cf{n}", "home": [float(v) for v in trajectories.pos[n, 0]],
-                    "trajectory": {"version": 1, "points": bezier_points(
-                        t, trajectories.pos[n], trajectories.vel[n], tol)}}
+        pos = trajectories.pos[n]
+        points = bezier_points(clock, pos, trajectories.vel[n], tol)
+        settings = {"name": f"cf{n}", "home": points[0][1], "landAt": points[-1][1],
+                    "trajectory": {"version": 1, "takeoffTime": 0.0,
+                                   "landingTime": _landing_time(trajectories, n, offset),
+                                   "points": points}}
         if lights is not None:
-            program = light_program(lights.t, lights.rgb[n])
+            program = light_program(lights.t, lights.rgb[n], lead_s=float(lights.t[0]) + offset)
             settings["lights"] = {"version": 1, "data": base64.b64encode(program).decode("ascii")}
         drones.append({"type": "generic", "settings": settings})
     show = {
         "version": 1,
         "environment": {"type": "indoor"},
-        "meta": {"title": title, "segments": {"show": [float(t[0]), float(t[-1])]}},
+        "meta": {"title": title, "segments": _segments(trajectories, offset)},
         "settings": {
-            "cues": {"version": 1, "items": _cues(analysis)},
+            "cues": {"version": 1, "items": _cues(analysis, offset)},
             "validation": {"minDistance": float(2 * min(config.radii)),
                            "maxVelocityXY": float(config.limits.v_max),
                            "maxVelocityZ": float(config.limits.v_max),
                            "maxAltitude": float(config.arena.max[2])}},
         "swarm": {"drones": drones},
     }
-    audio_member = None
     if audio_path is not None:
-        audio_member = f"audio/{Path(audio_path).name}"
-        show["media"] = {"audio": {"url": audio_member,
-                                   "mimeType": mimetypes.guess_type(str(audio_path))[0]
-                                   or "application/octet-stream"}}
-    with atomic_file(Path(path)) as tmp:
+        show["media"] = {"audio": {"data": {"$ref": f"./{AUDIO_MEMBER}"}, "mediaType": "audio/mpeg",
+                                   "filename": Path(audio_path).name}}
+    with atomic_file(Path(path)) as tmp, tempfile.TemporaryDirectory() as scratch:
+        song = Path(scratch) / "song.mp3"
+        if audio_path is not None:
+            encode_song(Path(audio_path), song, offset)
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as archive:
             archive.writestr("show.json", json.dumps(show, allow_nan=False))
-            if audio_member is not None:
-                archive.write(audio_path, audio_member)
+            if audio_path is not None:
+                archive.write(song, AUDIO_MEMBER, compress_type=zipfile.ZIP_STORED)
     return Path(path)
+
+
+def _member(reference: object) -> str | None:
+    """The archive member a ``{"$ref": "./path"}`` in show.json names (None for anything else)."""
+    if isinstance(reference, dict) and isinstance(reference.get("$ref"), str):
+        return reference["$ref"].removeprefix("./").split("#")[0]
+    return None
 
 
 def read(path: Path) -> SkycShow:
     """Parse a ``.skyc`` written by :func:`write` (or any archive of that structure).
 
     Raises:
-        ExportError: not a ZIP, no ``show.json`` at the root, or an unsupported version.
+        ExportError: not a ZIP, no ``show.json`` at the root, an unsupported version, or an
+            audio reference to a member that is not in the archive.
     """
     try:
         with zipfile.ZipFile(path) as archive:
@@ -259,8 +336,10 @@ def read(path: Path) -> SkycShow:
             if "show.json" not in members:
                 raise ExportError(f"{path}: no show.json at the root of the archive")
             show = json.loads(archive.read("show.json"))
-            url = show.get("media", {}).get("audio", {}).get("url")
-            audio = archive.read(url) if url in members else None
+            member = _member(show.get("media", {}).get("audio", {}).get("data"))
+            if member is not None and member not in members:
+                raise ExportError(f"{path}: media.audio refers to {member}, which is not in the archive")
+            audio = archive.read(member) if member is not None else None
     except zipfile.BadZipFile:
         raise ExportError(f"{path}: not a .skyc (ZIP) file") from None
     if show.get("version") != 1:
