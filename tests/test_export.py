@@ -57,7 +57,11 @@ def test_setpoints_table(show, tmp_path):
     rows = np.loadtxt(path, delimiter=",", skiprows=1)
     steps = trajectories.ref_pos.shape[1]
     assert rows.shape == (steps * 3, 12)
-    np.testing.assert_allclose(rows[:, 0], np.repeat(np.arange(steps) / 8.0, 3), atol=1e-4)
+    # From the take-off (t[0] = -4 s, before the song) to the touchdown.
+    np.testing.assert_allclose(rows[:, 0], np.repeat(trajectories.t[0] + np.arange(steps) / 8.0, 3), atol=1e-4)
+    assert rows[0, 0] == -4.0 and rows[-1, 0] == pytest.approx(trajectories.t[-1], abs=0.13)
+    np.testing.assert_allclose(rows[:3, 4], 0.02)  # on the ground at both ends
+    np.testing.assert_allclose(rows[-3:, 4], 0.02)
     np.testing.assert_array_equal(rows[:, 1], np.tile(np.arange(3), steps))
     for n in range(3):
         mine = rows[rows[:, 1] == n]
@@ -69,9 +73,9 @@ def test_setpoints_table(show, tmp_path):
         tables.setpoints(trajectories, "dense")
 
 
-def test_light_cue_table_replays_the_track(tmp_path):
+def test_light_cue_table_replays_the_track_from_the_take_off(tmp_path):
     track = light_track(beats_analysis(6.0), 4)
-    path = tables.write_light_cues(track, tmp_path / "lights.csv")
+    path = tables.write_light_cues(track, tmp_path / "lights.csv", start_s=-3.5)
     assert path.read_text().splitlines()[0] == "t,drone,r,g,b"
     rows = np.loadtxt(path, delimiter=",", skiprows=1)
     expected = track.as_uint8()
@@ -80,6 +84,9 @@ def test_light_cue_table_replays_the_track(tmp_path):
         index = np.searchsorted(mine[:, 0], track.t + 1e-6, side="right") - 1
         np.testing.assert_array_equal(mine[index, 2:5], expected[n])
     assert rows.shape[0] < 4 * track.t.size  # only changes are listed
+    first = rows[rows[:, 0] == -3.5]  # every drone's first colour, cued at the take-off
+    np.testing.assert_array_equal(first[:, 1], np.arange(4))
+    np.testing.assert_array_equal(first[:, 2:5], expected[:, 0])
 
 
 def test_export_all_writes_the_chosen_formats(show, tmp_path, song):

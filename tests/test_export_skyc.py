@@ -170,7 +170,7 @@ def test_a_song_ffmpeg_cannot_read_is_named(show, tmp_path):
     trajectories, config = show
     bad = tmp_path / "song.mp3"
     bad.write_bytes(b"not audio at all")
-    with pytest.raises(ExportError, match=r"ffmpeg could not encode .*song\.mp3"):
+    with pytest.raises(ExportError, match=r"skyc: ffmpeg could not encode .*song\.mp3"):
         skyc.write(trajectories, config, tmp_path / "show.skyc", audio_path=bad)
     assert not (tmp_path / "show.skyc").exists()
 

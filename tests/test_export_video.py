@@ -15,6 +15,7 @@ from PIL import Image
 from swarmgpt.errors import ExportError
 from swarmgpt.export import video
 from swarmgpt.lights import LightStyle, LightTrack
+from ground_shows import ground_show
 from test_sim_factory import beats_analysis, circle_trajectories, config_for
 
 SIZE = (640, 352)
@@ -102,3 +103,25 @@ def test_a_failed_render_leaves_no_partial_video(tmp_path, monkeypatch):
         video.write(trajectories, config, target, size=(320, 192), fps=10.0)
     assert target.read_bytes() == b"previous video"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["show.mp4"]
+
+
+def test_the_video_covers_take_off_to_touchdown_and_the_song_starts_at_show_time_0(tmp_path):
+    trajectories, config = ground_show(2, legs=1, leg_s=1.0, climb_s=1.0, descent_s=1.0)
+    assert trajectories.t[0] == -2.0 and trajectories.t[-1] == 3.5
+    rate = 22050
+    t = np.arange(int(1.5 * rate)) / rate
+    song = tmp_path / "song.wav"
+    sf.write(song, np.where(t >= 0.5, 0.3 * np.sin(2 * np.pi * 440 * t), 0.0), rate)
+    info = video.write(trajectories, config, tmp_path / "show.mp4", audio_path=song,
+                       size=(320, 192), fps=10.0)
+    assert info.frames == 55  # 5.5 s at 10 fps, from liftoff
+    probe = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(info.path)],
+                           capture_output=True, text=True).stderr
+    _, _, seconds = re.search(r"Duration: (\d+):(\d+):([\d.]+)", probe).groups()
+    assert float(seconds) == pytest.approx(5.5, abs=0.15)  # not cut at the song's end
+    audio = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-loglevel", "error", "-i", str(info.path),
+                            "-vn", "-f", "f32le", "-ac", "1", "-ar", str(rate), "-"],
+                           capture_output=True, check=True).stdout
+    samples = np.frombuffer(audio, np.float32)
+    onset = np.flatnonzero(np.abs(samples) > 0.05)[0] / rate
+    assert onset == pytest.approx(2.0 + 0.5, abs=0.05)  # take-off 2 s, then the song's own 0.5 s

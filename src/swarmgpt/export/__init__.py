@@ -5,8 +5,8 @@
     OUT/crazyswarm/     cfN_partK.csv, crazyflies.yaml, fly_show.py + show.json, README.md,
                         manifest.json
     OUT/show.skyc       Skybrush show (trajectories, lights, cues, the song)
-    OUT/setpoints.csv   t,drone,x,y,z,vx,vy,vz,ax,ay,az,yaw at the control rate
-    OUT/lights.csv      t,drone,r,g,b cue table
+    OUT/setpoints.csv   t,drone,x,y,z,vx,vy,vz,ax,ay,az,yaw at the control rate, take-off to touchdown
+    OUT/lights.csv      t,drone,r,g,b cue table (from the take-off)
     OUT/show.mp4        3-D preview with the song; OUT/poster.png its poster frame
 
 Every file (and the crazyswarm folder as a whole) is written under a temporary name and renamed
@@ -82,7 +82,8 @@ def export_all(out_dir: Path, trajectories: Trajectories, config: SwarmConfig,
         elif name == "setpoints":
             written[name] = [tables.write_setpoints(trajectories, out_dir / "setpoints.csv")]
         elif name == "lights":
-            written[name] = [tables.write_light_cues(lights, out_dir / "lights.csv")]
+            written[name] = [tables.write_light_cues(lights, out_dir / "lights.csv",
+                                                     float(trajectories.t[0]))]
         else:
             info = video.write(trajectories, config, out_dir / "show.mp4", out_dir / "poster.png",
                                lights, analysis, audio_path, title, video_size, video_fps)

@@ -41,7 +41,6 @@ from __future__ import annotations
 import base64
 import dataclasses
 import json
-import subprocess
 import tempfile
 import zipfile
 from pathlib import Path
@@ -50,10 +49,9 @@ import numpy as np
 
 from swarmgpt.config import SwarmConfig
 from swarmgpt.errors import ExportError
-import imageio_ffmpeg
-
 from swarmgpt.atomic import atomic_file
 from swarmgpt.export import piecewise
+from swarmgpt.export.audio import MP3, delayed_song
 from swarmgpt.export.ground import flight_phases, require_ground_to_ground, song_start
 from swarmgpt.lights.types import LightTrack
 from swarmgpt.music.types import MusicAnalysis
@@ -229,23 +227,6 @@ def _landing_time(trajectories: Trajectories, drone: int, offset: float) -> floa
     return float(trajectories.t[aloft[-1] + 1 if aloft.size else -1]) + offset
 
 
-def encode_song(audio_path: Path, out: Path, lead_s: float) -> None:
-    """The song as MPEG audio (MP3, the bundled ffmpeg's libmp3lame) with ``lead_s`` seconds of
-    silence in front of it.
-
-    Raises:
-        ExportError: ffmpeg cannot read or encode the song.
-    """
-    delay_ms = int(round(max(lead_s, 0.0) * 1000))
-    command = [imageio_ffmpeg.get_ffmpeg_exe(), "-nostdin", "-loglevel", "error", "-y", "-i",
-               str(audio_path), "-vn", "-af", f"adelay=delays={delay_ms}:all=1", "-codec:a",
-               "libmp3lame", "-q:a", "3", "-f", "mp3", str(out)]
-    result = subprocess.run(command, capture_output=True, text=True)
-    if result.returncode != 0:
-        raise ExportError(f"skyc: ffmpeg could not encode {audio_path} as MP3: "
-                          f"{result.stderr.strip()[-400:]}")
-
-
 def write(trajectories: Trajectories, config: SwarmConfig, path: Path,
           analysis: MusicAnalysis | None = None, lights: LightTrack | None = None,
           audio_path: Path | None = None, title: str = "swarmgpt show",
@@ -308,7 +289,7 @@ def write(trajectories: Trajectories, config: SwarmConfig, path: Path,
     with atomic_file(Path(path)) as tmp, tempfile.TemporaryDirectory() as scratch:
         song = Path(scratch) / "song.mp3"
         if audio_path is not None:
-            encode_song(Path(audio_path), song, offset)
+            delayed_song(Path(audio_path), song, offset, MP3, what="skyc")
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as archive:
             archive.writestr("show.json", json.dumps(show, allow_nan=False))
             if audio_path is not None:

@@ -31,7 +31,8 @@ def setpoints(trajectories: Trajectories, source: Literal["reference", "flown"] 
     ``reference``: what the filter sends each drone's controller at the control rate: p_ref and
     v_ref, with zero acceleration feed-forward (the closed-loop model the filter certified takes
     only [p_ref, v_ref]). ``flown``: the dense flown states p, v, a, resampled at ``rate_hz``
-    (default: the control rate). Yaw is 0.
+    (default: the control rate). Both cover the whole flight, from ``t[0]`` (the take-off, at
+    t < 0 for a ground-to-ground show; show time is song time) to the touchdown. Yaw is 0.
 
     Returns:
         shape (S · N, 12); SI units.
@@ -39,7 +40,7 @@ def setpoints(trajectories: Trajectories, source: Literal["reference", "flown"] 
     if source == "reference":
         pos, vel = np.asarray(trajectories.ref_pos), np.asarray(trajectories.ref_vel)
         acc = np.zeros_like(pos)
-        t = np.arange(pos.shape[1]) / trajectories.control_rate_hz
+        t = float(trajectories.t[0]) + np.arange(pos.shape[1]) / trajectories.control_rate_hz
     elif source == "flown":
         rate = rate_hz or trajectories.control_rate_hz
         src_t = np.asarray(trajectories.t, dtype=float)
@@ -68,17 +69,23 @@ def write_setpoints(trajectories: Trajectories, path: Path,
                                    ["%.4f", "%d"] + ["%.6f"] * 10))
 
 
-def light_cues(track: LightTrack) -> np.ndarray:
+def light_cues(track: LightTrack, start_s: float | None = None) -> np.ndarray:
     """Cue rows ``[t, drone, r, g, b]`` (0–255): a row whenever a drone's 8-bit colour changes
-    (and at the start); each colour holds until the drone's next row. Shape (C, 5), time-major."""
+    (and at the start); each colour holds until the drone's next row. Shape (C, 5), time-major.
+
+    ``start_s``: when the flight starts (the take-off, before the song's first sample): the
+    first colours are cued from then."""
     colours = track.as_uint8()
     changed = np.ones(colours.shape[:2], bool)
     changed[:, 1:] = np.any(colours[:, 1:] != colours[:, :-1], axis=-1)
     sample, drone = np.nonzero(changed.T)
-    return np.column_stack([track.t[sample], drone, colours[drone, sample]])
+    times = track.t[sample]
+    if start_s is not None:
+        times = np.where(sample == 0, min(start_s, float(track.t[0])), times)
+    return np.column_stack([times, drone, colours[drone, sample]])
 
 
-def write_light_cues(track: LightTrack, path: Path) -> Path:
+def write_light_cues(track: LightTrack, path: Path, start_s: float | None = None) -> Path:
     """Write :func:`light_cues` as CSV with header ``t,drone,r,g,b``."""
-    rows = light_cues(track)
+    rows = light_cues(track, start_s)
     return write_atomic(path, _table(LIGHT_HEADER, list(rows.T), ["%.4f", "%d", "%d", "%d", "%d"]))

@@ -3,13 +3,16 @@
 A numpy perspective projection and PIL drawing (fast enough for 720p on two cores, unlike
 matplotlib 3-D or MuJoCo's software renderer): the arena box and floor grid drawn once, then per
 frame fading trails, drones as LED-coloured glowing dots (far ones first, smaller), a title,
-the clock, a beat indicator and a progress bar. Frames are piped to the ffmpeg that
-imageio-ffmpeg bundles (h264, song muxed in as AAC).
+the clock (show time: negative during the take-off), a beat indicator and a progress bar.
+Frames are piped to the ffmpeg that imageio-ffmpeg bundles (h264, song muxed in as AAC). The
+video covers the whole flight, take-off to touchdown; the song is delayed by the take-off
+(−t[0]) and padded to the video's length, so it starts at show time 0, on beat 0.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import tempfile
 import time
 from pathlib import Path
 from typing import Callable
@@ -21,6 +24,8 @@ from PIL import Image, ImageDraw, ImageFont
 from swarmgpt.config import SwarmConfig
 from swarmgpt.errors import ExportError
 from swarmgpt.atomic import atomic_file
+from swarmgpt.export.audio import WAV, delayed_song
+from swarmgpt.export.ground import song_start
 from swarmgpt.lights.types import LightTrack
 from swarmgpt.music.types import MusicAnalysis
 from swarmgpt.safety.types import Trajectories
@@ -166,7 +171,7 @@ class _Renderer:
     def _overlay(self, draw: ImageDraw.ImageDraw, now: float, width: int, height: int) -> None:
         margin = int(0.025 * height)
         draw.text((margin, margin), self.title, fill=TEXT, font=self.font)
-        clock = f"{int(now // 60)}:{now % 60:04.1f}"
+        clock = f"{'-' if now < 0 else ''}{int(abs(now) // 60)}:{abs(now) % 60:04.1f}"
         draw.text((width - margin, margin), clock, fill=TEXT, font=self.font, anchor="ra")
         bar_y = height - margin
         fraction = (now - self.start) / max(self.end - self.start, 1e-9)
@@ -208,7 +213,8 @@ def write(trajectories: Trajectories, config: SwarmConfig, path: Path, poster: P
         path: the MP4 to write; ``poster`` the PNG (default: ``path`` with ``.png``).
         lights: LED colours of the drones (default: white).
         analysis: beats and chords for the beat indicator (optional).
-        audio_path: the song to mux in (optional; the MP4 ends with the shorter of show and song).
+        audio_path: the song to mux in (optional): it starts at show time 0 and is cut or padded
+            with silence to the video's length.
         title, size (width, height; multiples of 16), fps, trail_s: the look.
         progress: ``progress(fraction, message)`` every few seconds of show.
 
@@ -232,13 +238,15 @@ def write(trajectories: Trajectories, config: SwarmConfig, path: Path, poster: P
     # ultrafast: ~4 ms per 720p frame on this CPU, against ~16 ms for veryfast; ffmpeg encodes in
     # its own process while the next frame is drawn.
     output = ["-preset", "ultrafast", "-crf", "23", "-movflags", "+faststart"]
-    if audio_path is not None:
-        output += ["-shortest"]
-    with atomic_file(path) as tmp:
+    with atomic_file(path) as tmp, tempfile.TemporaryDirectory() as scratch:
+        song = None
+        if audio_path is not None:
+            song = delayed_song(Path(audio_path), Path(scratch) / "song.wav",
+                                song_start(trajectories), WAV, frames / fps, what="video")
         writer = imageio_ffmpeg.write_frames(
             str(tmp), size, fps=fps, codec="libx264", pix_fmt_in="rgb24", quality=None,
             macro_block_size=16, ffmpeg_log_level="error", output_params=output,
-            audio_path=None if audio_path is None else str(audio_path), audio_codec="aac")
+            audio_path=None if song is None else str(song), audio_codec="aac")
         writer.send(None)
         try:
             for k in range(frames):
