@@ -105,26 +105,48 @@ def _at_least_two(pieces: piecewise.Pieces) -> piecewise.Pieces:
     return pieces
 
 
-def part_bounds(t: np.ndarray, derivatives: Sequence[np.ndarray], tol: float) -> list[int]:
-    """Sample indices where the parts of a split show begin and end, common to all drones:
-    each part as long as every drone's fit over it needs at most :data:`PART_PIECES` pieces.
+def split_parts(t: np.ndarray, derivatives: Sequence[np.ndarray], tol: float) -> list[list[piecewise.Pieces]]:
+    """Every drone's parts of a split show, with boundaries common to all drones: each part as
+    long as every drone's fit over it needs at most :data:`PART_PIECES` pieces.
 
     Args:
         t: sample times (T,), s; derivatives: per drone, shape (4, T, 3) (p, v, a, j).
 
     Returns:
-        increasing indices from 0 to T − 1.
+        per drone, its parts in flight order (part k starts at the same time for every drone).
     """
-    last, bounds = t.size - 1, [0]
-    while bounds[-1] < last:
-        a = bounds[-1]
+    last, a, parts = t.size - 1, 0, [[] for _ in derivatives]
 
-        def fits(b: int) -> bool:
-            return all(piecewise.fit(t[a:b + 1], d[:, a:b + 1], tol).n_pieces <= PART_PIECES
-                       for d in derivatives)
+    def end_index(pieces: piecewise.Pieces) -> int:
+        return min(int(np.searchsorted(t, pieces.end - 1e-9)), last)
 
-        bounds.append(piecewise.longest_prefix(a, last, fits))
-    return bounds
+    def head(pieces: piecewise.Pieces, count: int) -> piecewise.Pieces:
+        return piecewise.Pieces(pieces.start[:count], pieces.duration[:count], pieces.coeffs[:count])
+
+    def up_to(pieces: piecewise.Pieces, d: np.ndarray, a: int, b: int) -> piecewise.Pieces:
+        """The fit over samples a..b: the greedy pieces that end by t[b], then a fit of the rest
+        (the greedy fit is nearly prefix-stable, so the rest is usually one piece)."""
+        keep = int(np.searchsorted(pieces.start + pieces.duration, t[b] + 1e-9))
+        kept = head(pieces, keep)
+        k = end_index(kept) if keep else a
+        if k >= b:
+            return kept
+        rest = piecewise.fit(t[k:b + 1], d[:, k:b + 1], tol)
+        return _concatenate([kept, rest], t[a]) if keep else rest
+
+    while a < last:
+        # A drone's fit up to b needs at most PART_PIECES pieces when b is no later than where
+        # its first PART_PIECES pieces from a end.
+        greedy = [piecewise.fit(t[a:], d[:, a:], tol, max_pieces=PART_PIECES) for d in derivatives]
+        b = min(end_index(g) for g in greedy)
+        fits = [up_to(g, d, a, b) for g, d in zip(greedy, derivatives)]
+        while any(f.n_pieces > PART_PIECES for f in fits):
+            b = min(end_index(head(f, PART_PIECES)) for f in fits if f.n_pieces > PART_PIECES)
+            fits = [up_to(f, d, a, b) for f, d in zip(fits, derivatives)]
+        for drone, fitted in zip(parts, fits):
+            drone.append(_at_least_two(fitted))
+        a = b
+    return parts
 
 
 def fit_swarm(trajectories: Trajectories, tol: float,
@@ -136,14 +158,16 @@ def fit_swarm(trajectories: Trajectories, tol: float,
                    for n in range(trajectories.n_drones)]
     for scale in _COARSER:
         attempt = min(tol * scale, max(tol, single_upload_tol))
-        fits = [piecewise.fit(t, d, attempt) for d in derivatives]
-        if max(f.n_pieces for f in fits) <= MEMORY_PIECES:
+        fits = []
+        for d in derivatives:  # stop at the first drone that needs more than one upload
+            fits.append(piecewise.fit(t, d, attempt, max_pieces=MEMORY_PIECES + 1))
+            if fits[-1].end < t[-1]:
+                break
+        else:
             return [[_at_least_two(f)] for f in fits], attempt
         if attempt >= single_upload_tol:
             break
-    bounds = part_bounds(t, derivatives, tol)
-    return [[_at_least_two(piecewise.fit(t[a:b + 1], d[:, a:b + 1], tol))
-             for a, b in zip(bounds[:-1], bounds[1:])] for d in derivatives], tol
+    return split_parts(t, derivatives, tol), tol
 
 
 def csv_text(pieces: piecewise.Pieces) -> str:

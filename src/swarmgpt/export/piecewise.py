@@ -97,7 +97,8 @@ def longest_prefix(a: int, last: int, accepts: Callable[[int], bool]) -> int:
     return good
 
 
-def fit(t: np.ndarray, derivatives: np.ndarray, tol: float, max_duration: float = np.inf) -> Pieces:
+def fit(t: np.ndarray, derivatives: np.ndarray, tol: float, max_duration: float = np.inf,
+        max_pieces: int | None = None) -> Pieces:
     """Fit a piecewise Hermite polynomial to dense samples.
 
     Args:
@@ -107,9 +108,12 @@ def fit(t: np.ndarray, derivatives: np.ndarray, tol: float, max_duration: float 
         tol: largest allowed Euclidean distance between the fit and any sample, same unit as
             row 0 (m for positions).
         max_duration: longest allowed piece, s.
+        max_pieces: stop after this many pieces (None: fit to the end).
 
     Returns:
-        the pieces; knots lie on sample times, the first at t[0], the last at t[-1].
+        the pieces; knots lie on sample times, the first at t[0], the last at t[-1] (or where
+        ``max_pieces`` stopped). Greedy: the fit of ``t[:b + 1]`` is this fit's pieces up to
+        ``t[b]``, the last one cut short there.
     """
     values = derivatives[0]
     last = t.size - 1
@@ -126,7 +130,8 @@ def fit(t: np.ndarray, derivatives: np.ndarray, tol: float, max_duration: float 
 
     starts, durations, coeffs = [], [], []
     a = 0
-    while a < last:  # two neighbouring samples always fit: the ends are exact
+    while a < last and (max_pieces is None or len(starts) < max_pieces):
+        # two neighbouring samples always fit: the ends are exact
         b = longest_prefix(a, last, lambda end: fits(a, end))
         starts.append(t[a])
         durations.append(t[b] - t[a])
