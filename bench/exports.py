@@ -9,10 +9,10 @@ against the recording stand-in of ``crazyflie_py`` (tests/recording_standin; ROS
 installed here): start commands per part and the time from the first drone's start command to
 the last one's (the stand-in's virtual clock and the wall clock; no radio is modelled).
 
-    .venv/bin/python bench/exports.py SHOW_VERSION_FOLDER [--baseline 770bcc4]
+    .venv/bin/python bench/exports.py SHOW_FOLDER [--version N] [--baseline 770bcc4]
 
-SHOW_VERSION_FOLDER holds ``trajectories.npz``; the show's ``config-*.json`` is in the folder two
-levels up (a saved show's layout). Prints one JSON object.
+SHOW_FOLDER is a saved show (``swarmgpt create ... --out SHOW_FOLDER``) that flies from the ground
+and back. Prints one JSON object.
 """
 
 from __future__ import annotations
@@ -30,20 +30,12 @@ from pathlib import Path
 import numpy as np
 
 from baseline import load_baseline
-from swarmgpt.config import config_from_dict
 from swarmgpt.export import crazyswarm, piecewise, skyc
 from swarmgpt.safety.types import Trajectories
+from swarmgpt.show import load_show
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 STANDIN = REPOSITORY / "tests" / "recording_standin"
-
-
-def load_show_files(version: Path):
-    arrays = dict(np.load(version / "trajectories.npz"))
-    config_file = next((version.parent.parent).glob("config-*.json"))
-    data = json.loads(config_file.read_text())
-    data.get("swarm", {}).pop("ground", None)  # a later key this revision may not know
-    return arrays, config_from_dict(data)
 
 
 def fit_figures(folder: Path, trajectories: Trajectories) -> dict:
@@ -97,12 +89,13 @@ def fly(folder: Path, robots: list[str]) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("version", type=Path, help="a saved show's version folder (trajectories.npz)")
+    parser.add_argument("show", type=Path, help="a saved show folder")
+    parser.add_argument("--version", type=int, default=None, help="its version (default: the current)")
     parser.add_argument("--baseline", default="770bcc4")
     args = parser.parse_args()
-    arrays, config = load_show_files(args.version)
-    fields = {f for f in Trajectories.__dataclass_fields__}
-    trajectories = Trajectories(**{k: (float(v) if k.endswith("rate_hz") else v) for k, v in arrays.items() if k in fields})
+    show = load_show(args.show, args.version)
+    trajectories, config = show.current.trajectories, show.config
+    arrays = trajectories.arrays()
     old = load_baseline(args.baseline)
     import importlib
     old_crazyswarm = importlib.import_module(f"{old.__name__}.export.crazyswarm")
@@ -110,10 +103,12 @@ def main() -> None:
     old_trajectories = old.safety.types.Trajectories(**{k: (float(v) if k.endswith("rate_hz") else v)
                                                         for k, v in arrays.items()
                                                         if k in old.safety.types.Trajectories.__dataclass_fields__})
-    old_config = old.config.config_from_dict(json.loads(json.dumps(config.to_dict())))
+    settings = config.to_dict()
+    settings["swarm"].pop("ground", None)  # a later key than the baseline
+    old_config = old.config.config_from_dict(settings)
     robots = [crazyswarm.robot_name(n) for n in range(trajectories.n_drones)]
     report = {"machine": f"{platform.node()} ({os.cpu_count()} cores, shared with other sessions)",
-              "show": str(args.version), "drones": trajectories.n_drones,
+              "show": str(args.show), "version": show.current.number, "drones": trajectories.n_drones,
               "flight_s": float(trajectories.t[-1] - trajectories.t[0]), "t0_s": float(trajectories.t[0])}
     with tempfile.TemporaryDirectory() as scratch:
         scratch = Path(scratch)

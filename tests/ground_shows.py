@@ -59,8 +59,10 @@ def ground_show(n_drones: int = 3, legs: int = 4, leg_s: float = 3.0, climb_s: f
     ``legs`` quarter-eighth turns of ``leg_s`` each, a 1 s hover, the descent, 0.5 s at rest.
 
     Returns:
-        the trajectories (t[0] < 0; first and last samples on the ground at z = GROUND_Z) and a
-        config whose arena floor is z = 0 and whose start layout is the ring at t = 0.
+        the trajectories (t[0] < 0; first and last samples on the ground at z = GROUND_Z;
+        ``phases`` = liftoff, airborne, landing (the descent begins), touchdown) and a config
+        whose arena floor is z = 0, whose start layout is the ring at t = 0 and whose default
+        ground spots are the first samples; the drones land on other spots of the ring.
     """
     start = _ring(n_drones, 0.0, radius, height, lift)
     ring = [_ring(n_drones, np.pi / 4 * k, radius, height, lift) for k in range(legs + 1)]
@@ -79,5 +81,39 @@ def ground_show(n_drones: int = 3, legs: int = 4, leg_s: float = 3.0, climb_s: f
         rate_hz=rate_hz, t=t, pos=pos, vel=vel, acc=acc, control_rate_hz=control_rate_hz,
         ref_pos=ref_pos, ref_vel=ref_vel, iterations=np.ones((steps, n_drones), int),
         converged=np.ones((steps, n_drones), bool), residual=np.zeros((steps, n_drones)),
-        fallback=np.zeros((steps, n_drones), int))
+        fallback=np.zeros((steps, n_drones), int),
+        phases=np.array([times[0], times[1], times[legs + 3], times[legs + 4]]))
     return trajectories, SwarmConfig(positions=start, arena=FLOOR)
+
+
+def save_ground_show(folder, song, n_drones: int = 3):
+    """Save :func:`ground_show` as a show folder (one version, certified by ``safety.certify``)
+    with ``song`` (at least 12 s long) and beats every 0.5 s: a show the flight exports take.
+
+    Returns:
+        the saved :class:`swarmgpt.show.Show`.
+    """
+    from swarmgpt import safety
+    from swarmgpt.motion.types import Action, Choreography, Reference
+    from swarmgpt.music.types import analysis_from_beats
+    from swarmgpt.show import ShowVersion, now_iso, save_new_show
+
+    trajectories, config = ground_show(n_drones)
+    legs, leg_s = 4, 3.0
+    tc = trajectories.t[0] + np.arange(trajectories.ref_pos.shape[1]) / trajectories.control_rate_hz
+    beats = np.arange(0.5, 12.0, 0.5)
+    waypoint_beats = np.array([5, 11, 17])  # the ends of the first three legs: 3, 6, 9 s
+    times = beats[waypoint_beats]
+    at = np.searchsorted(tc, times)
+    reference = Reference(rate_hz=trajectories.control_rate_hz, t=tc, pos=trajectories.ref_pos,
+                          vel=trajectories.ref_vel, waypoint_times=times,
+                          waypoint_pos=trajectories.ref_pos[:, at], waypoint_mask=np.ones((n_drones, at.size), bool),
+                          waypoint_beats=waypoint_beats, phases=trajectories.phases)
+    report = safety.certify(trajectories, config, reference)
+    choreography = Choreography("primitives", (Action("rotate", "all", 0, int(beats.size) - 1,
+                                                      {"angle_deg": 45.0 * legs, "axis": "z"}),))
+    version = ShowVersion(number=1, choreography=choreography, reference=reference,
+                          trajectories=trajectories, report=report,
+                          note=f"ground-to-ground test show ({legs} legs of {leg_s} s)", created=now_iso())
+    return save_new_show(folder, song, analysis_from_beats(beats, ["C:maj"] * beats.size, 12.0),
+                         config, version)

@@ -238,7 +238,7 @@ def test_fly_show_uploads_once_and_starts_every_drone_with_one_broadcast(show, t
     assert not any(e["command"] in ("takeoff", "goTo") for e in events)  # the trajectory takes off
     land = events[-1]
     assert land["command"] == "land" and land["robots"] == names
-    assert land["args"]["targetHeight"] == config.arena.min[2]
+    assert land["args"]["targetHeight"] == pytest.approx(GROUND_Z)
     duration = trajectories.t[-1] - trajectories.t[0]
     assert land["t"] - starts[0]["t"] == pytest.approx(duration, abs=0.03)
     song = -trajectories.t[0]
@@ -276,7 +276,7 @@ def test_ctrl_c_aborts_to_a_vertical_landing_from_where_the_trajectory_was(show,
     for e in moves:
         n = int(e["robots"][0][2:])
         np.testing.assert_allclose(e["args"]["goal"][:2], trajectories.pos[n, at, :2], atol=0.01)
-        assert e["args"]["goal"][2] == config.arena.min[2]  # nobody above anybody: all land
+        assert e["args"]["goal"][2] == pytest.approx(GROUND_Z)  # nobody above anybody: all land
     lands = [e for e in events if e["command"] == "land"]
     assert sorted(e["robots"][0] for e in lands) == ["cf0", "cf1", "cf2"]
 

@@ -104,10 +104,8 @@ def test_trajectories_start_and_end_on_the_ground_on_skybrushs_clock(show, tmp_p
         assert drone["home"][2] == pytest.approx(GROUND_Z)
         # The firmware's landing height is the last point's: on the ground.
         assert points[-1][1][2] == pytest.approx(GROUND_Z) and drone["landAt"] == points[-1][1]
-        # Touchdown: within 1 cm of the floor, in the last 0.4 s of the descent (which ends
-        # 0.5 s before the trajectory, resting on the floor).
-        touchdown = trajectories.t[-1] - 0.5 + lead
-        assert touchdown - 0.4 < trajectory["landingTime"] <= touchdown
+        # Touchdown: the show's, 0.5 s before the trajectory ends resting on the floor.
+        assert trajectory["landingTime"] == trajectories.phases[3] + lead == trajectories.t[-1] - 0.5 + lead
     flown = parsed.positions(trajectories.t + lead)
     assert np.linalg.norm(flown - trajectories.pos, axis=-1).max() < 0.005
 
@@ -149,14 +147,14 @@ def test_cues_and_lights_are_on_skybrushs_clock(show, tmp_path):
         assert data[0] == 0x04 and data[-1] == 0x00  # SET_COLOR first, END last
 
 
-def test_segments_split_the_flight_when_the_phases_are_known(show, tmp_path):
+def test_segments_split_the_flight_into_take_off_show_and_landing(show, tmp_path):
     trajectories, config = show
     spec = skyc.read(skyc.write(trajectories, config, tmp_path / "show.skyc")).show
-    segments = spec["meta"]["segments"]
-    if getattr(trajectories, "phases", None) is None:  # shows from before phases were recorded
-        assert segments == {"show": [0.0, pytest.approx(trajectories.t[-1] - trajectories.t[0])]}
-    else:
-        assert list(segments) == ["takeoff", "show", "landing"]
+    lead = -trajectories.t[0]
+    liftoff, airborne, landing, touchdown = trajectories.phases + lead
+    assert spec["meta"]["segments"] == {"takeoff": [liftoff, airborne], "show": [airborne, landing],
+                                        "landing": [landing, touchdown]}
+    assert liftoff == 0.0
 
 
 def test_a_show_that_starts_in_the_air_is_refused(tmp_path):

@@ -14,6 +14,7 @@ import zipfile
 import pytest
 from fastapi.testclient import TestClient
 
+from ground_shows import save_ground_show
 from swarmgpt.show import load_show
 from swarmgpt.web.app import create_app
 from test_web_preview import click_song, handmade_show
@@ -317,34 +318,49 @@ def test_rename_onto_an_existing_show_is_a_conflict(client, saved, library):
 
 # --- exports -------------------------------------------------------------------------------
 
-def test_export_then_download_each_file_and_the_zip(client, saved):
-    assert client.get("/api/shows/turn/exports").json()["files"] == []
-    assert client.get("/api/shows/turn/exports.zip").status_code == 404
-    job = client.post("/api/shows/turn/export", json={"formats": ["setpoints", "skyc"]})
+@pytest.fixture
+def lift(library, client, tmp_path):
+    """A show named 'lift' that flies from the ground and back (the flight exports take only
+    those; the hand-made 'turn' starts in the air)."""
+    save_ground_show(library / "shows" / "lift", click_song(tmp_path / "song.wav", 12.0))
+    return "lift"
+
+
+def test_export_then_download_each_file_and_the_zip(client, lift):
+    assert client.get("/api/shows/lift/exports").json()["files"] == []
+    assert client.get("/api/shows/lift/exports.zip").status_code == 404
+    job = client.post("/api/shows/lift/export", json={"formats": ["setpoints", "skyc"]})
     assert job.status_code == 202
     events = events_of(client, job.json()["id"])
     assert events[-1]["type"] == "done", events[-1]
     assert {e["stage"] for e in events if e["type"] == "progress"} == {"export"}
-    listed = client.get("/api/shows/turn/exports").json()
-    assert listed["version"] == 2
+    listed = client.get("/api/shows/lift/exports").json()
+    assert listed["version"] == 1
     assert sorted(f["path"] for f in listed["files"]) == ["setpoints.csv", "show.skyc"]
-    table = client.get("/api/shows/turn/exports/setpoints.csv")
+    table = client.get("/api/shows/lift/exports/setpoints.csv")
     assert table.status_code == 200 and table.text.startswith("t,drone,x,y,z")
-    archive = zipfile.ZipFile(io.BytesIO(client.get("/api/shows/turn/exports.zip").content))
-    assert sorted(archive.namelist()) == ["turn-v002-exports/setpoints.csv",
-                                          "turn-v002-exports/show.skyc"]
-    skyc = zipfile.ZipFile(io.BytesIO(client.get("/api/shows/turn/exports/show.skyc").content))
+    archive = zipfile.ZipFile(io.BytesIO(client.get("/api/shows/lift/exports.zip").content))
+    assert sorted(archive.namelist()) == ["lift-v001-exports/setpoints.csv",
+                                          "lift-v001-exports/show.skyc"]
+    skyc = zipfile.ZipFile(io.BytesIO(client.get("/api/shows/lift/exports/show.skyc").content))
     assert "show.json" in skyc.namelist()
 
 
-def test_a_crazyswarm_export_is_certified_as_fitted(client, saved):
-    job = client.post("/api/shows/turn/export", json={"formats": ["crazyswarm"]})
+def test_a_crazyswarm_export_is_certified_as_fitted(client, lift):
+    job = client.post("/api/shows/lift/export", json={"formats": ["crazyswarm"]})
     events = events_of(client, job.json()["id"])
     assert events[-1]["type"] == "done", events[-1]
     certificate = events[-1]["result"]["crazyflie_certificate"]
     assert certificate["sample_rate_hz"] >= 100 - 1e-6 and "safe" in certificate
-    listed = [f["path"] for f in client.get("/api/shows/turn/exports").json()["files"]]
+    listed = [f["path"] for f in client.get("/api/shows/lift/exports").json()["files"]]
     assert "crazyswarm/certificate.json" in listed
+
+
+def test_a_show_that_starts_in_the_air_gets_no_flight_files(client, saved):
+    job = client.post("/api/shows/turn/export", json={"formats": ["skyc"]})
+    events = events_of(client, job.json()["id"])
+    assert events[-1]["type"] == "failed" and "starts in the air" in events[-1]["message"]
+    assert client.get("/api/shows/turn/exports").json()["files"] == []
 
 
 def test_export_requests_that_cannot_be_served(client, saved):

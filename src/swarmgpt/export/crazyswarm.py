@@ -365,7 +365,7 @@ def write(trajectories: Trajectories, config: SwarmConfig, out_dir: Path, tol: f
             "parts": [[round(s - t[0], 6), round(float(p.duration.sum()), 6)]
                       for s, p in zip(part_starts, drones[0])],
             "part_pieces": PART_PIECES, "song_start_s": song_start(trajectories),
-            "duration_s": show_s, "floor_z": float(config.arena.min[2]),
+            "duration_s": show_s, "ground_z": float(config.ground[:, 2].min()),
             "envelope_m": [float(v) for v in config.theta]}, indent=1) + "\n")
         (staging / "README.md").write_text(_readme(export, show_s))
         (staging / "manifest.json").write_text(json.dumps({

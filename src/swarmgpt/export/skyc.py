@@ -52,7 +52,7 @@ from swarmgpt.errors import ExportError
 from swarmgpt.atomic import atomic_file
 from swarmgpt.export import piecewise
 from swarmgpt.export.audio import MP3, delayed_song
-from swarmgpt.export.ground import flight_phases, require_ground_to_ground, song_start
+from swarmgpt.export.ground import require_ground_to_ground, song_start
 from swarmgpt.lights.types import LightTrack
 from swarmgpt.music.types import MusicAnalysis
 from swarmgpt.safety.types import Trajectories
@@ -206,25 +206,9 @@ def _cues(analysis: MusicAnalysis | None, offset: float) -> list[dict]:
 
 
 def _segments(trajectories: Trajectories, offset: float) -> dict[str, list[float]]:
-    """Skybrush's show segments on its clock: take-off, show and landing when the show's phases
-    are known, else the whole flight as the show."""
-    t = np.asarray(trajectories.t, dtype=float)
-    phases = flight_phases(trajectories)
-    if phases is None:
-        return {"show": [0.0, float(t[-1] - t[0])]}
-    liftoff, airborne, landing, touchdown = (float(v) + offset for v in phases)
+    """Skybrush's show segments on its clock: take-off, show and landing."""
+    liftoff, airborne, landing, touchdown = (float(v) + offset for v in trajectories.phases)
     return {"takeoff": [liftoff, airborne], "show": [airborne, landing], "landing": [landing, touchdown]}
-
-
-def _landing_time(trajectories: Trajectories, drone: int, offset: float) -> float:
-    """The touchdown on Skybrush's clock, s: the show's when its phases are known, else when the
-    drone comes within 1 cm of where it ends."""
-    phases = flight_phases(trajectories)
-    if phases is not None:
-        return float(phases[3]) + offset
-    z = trajectories.pos[drone, :, 2]
-    aloft = np.flatnonzero(z > z[-1] + 0.01)
-    return float(trajectories.t[aloft[-1] + 1 if aloft.size else -1]) + offset
 
 
 def write(trajectories: Trajectories, config: SwarmConfig, path: Path,
@@ -265,7 +249,7 @@ def write(trajectories: Trajectories, config: SwarmConfig, path: Path,
         points = bezier_points(clock, pos, trajectories.vel[n], tol)
         settings = {"name": f"cf{n}", "home": points[0][1], "landAt": points[-1][1],
                     "trajectory": {"version": 1, "takeoffTime": 0.0,
-                                   "landingTime": _landing_time(trajectories, n, offset),
+                                   "landingTime": float(trajectories.phases[3]) + offset,
                                    "points": points}}
         if lights is not None:
             program = light_program(lights.t, lights.rgb[n], lead_s=float(lights.t[0]) + offset)

@@ -27,7 +27,7 @@ from crazyflie_py.uav_trajectory import Trajectory
 HERE = Path(__file__).resolve().parent
 SHOW = json.loads((HERE / "show.json").read_text())
 ABORT_DESCENT_SPEED = 0.3  # m/s, average speed of the abort descent
-TOUCHDOWN_S = 1.0  # s, the final land command that stops the motors on the floor
+TOUCHDOWN_S = 1.0  # s, the final land command (to the ground spots' height) that stops the motors
 
 
 def load(name):
@@ -52,12 +52,12 @@ def planned(trajectories, part, local_s):
     return out
 
 
-def abort_plan(positions, floor_z, envelope_m):
+def abort_plan(positions, ground_z, envelope_m):
     """Target heights of a vertical abort descent: {name: (z, lands)}.
 
     ``envelope_m`` = [x, y, z] separation of two drones (the certificate's 2 × radii). Drones
     are taken lowest first; one that overlaps a lower one horizontally stops ``envelope_m[2]``
-    above that one's target and hovers, the others land on ``floor_z``. All descend with one
+    above that one's target and hovers, the others land on ``ground_z``. All descend with one
     duration, so every vertical gap changes linearly from what it was to what it will be and
     never drops below the smaller of the two.
     """
@@ -68,7 +68,7 @@ def abort_plan(positions, floor_z, envelope_m):
         x, y, _ = positions[name]
         below = [targets[other][0] for other in order[:i]
                  if ((positions[other][0] - x) / ex) ** 2 + ((positions[other][1] - y) / ey) ** 2 < 1.0]
-        z = max(below) + ez if below else floor_z
+        z = max(below) + ez if below else ground_z
         targets[name] = (min(z, positions[name][2]), not below)
     return targets
 
@@ -77,7 +77,7 @@ def land_now(robots, clock, trajectories, elapsed_s):
     """Abort ``elapsed_s`` seconds after the trajectories started: see :func:`abort_plan`."""
     part = max(k for k, (start_s, _) in enumerate(SHOW["parts"]) if start_s <= max(elapsed_s, 0.0))
     positions = planned(trajectories, part, elapsed_s - SHOW["parts"][part][0])
-    targets = abort_plan(positions, SHOW["floor_z"], SHOW["envelope_m"])
+    targets = abort_plan(positions, SHOW["ground_z"], SHOW["envelope_m"])
     drop = max(positions[name][2] - targets[name][0] for name in positions)
     duration = max(1.0, drop / ABORT_DESCENT_SPEED)
     print(f"ABORT: descending for {duration:.1f} s", flush=True)
@@ -87,7 +87,7 @@ def land_now(robots, clock, trajectories, elapsed_s):
     clock.sleep(duration + 0.5)
     for name, cf in robots.items():
         if targets[name][1]:
-            cf.land(targetHeight=SHOW["floor_z"], duration=TOUCHDOWN_S)
+            cf.land(targetHeight=SHOW["ground_z"], duration=TOUCHDOWN_S)
         else:
             print(f"ABORT: {name} hovers at z = {targets[name][0]:.2f} m above a landed drone: "
                   "move it sideways and land it by hand", flush=True)
@@ -133,7 +133,7 @@ def main():
             if part + 1 < len(parts):  # fill the other half of the memory while this part flies
                 upload(robots, trajectories, part + 1)
         wait_until(SHOW["duration_s"])
-        allcfs.land(targetHeight=SHOW["floor_z"], duration=TOUCHDOWN_S)
+        allcfs.land(targetHeight=SHOW["ground_z"], duration=TOUCHDOWN_S)
         clock.sleep(TOUCHDOWN_S + 0.5)
     except KeyboardInterrupt:
         land_now(robots, clock, trajectories, clock.time() - begin)
