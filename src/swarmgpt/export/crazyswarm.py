@@ -161,7 +161,7 @@ def fit_swarm(trajectories: Trajectories, tol: float,
         fits = []
         for d in derivatives:  # stop at the first drone that needs more than one upload
             fits.append(piecewise.fit(t, d, attempt, max_pieces=MEMORY_PIECES + 1))
-            if fits[-1].end < t[-1]:
+            if fits[-1].n_pieces > MEMORY_PIECES:
                 break
         else:
             return [[_at_least_two(f)] for f in fits], attempt
