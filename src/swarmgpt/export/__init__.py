@@ -51,7 +51,9 @@ def export_all(out_dir: Path, trajectories: Trajectories, config: SwarmConfig,
         the paths written, per format.
 
     Raises:
-        ExportError: an unknown format, or a format whose inputs are missing.
+        ExportError: an unknown format, a format whose inputs are missing, or a crazyswarm or
+            skyc export of a show that does not start and end on the ground (made before
+            take-off and landing were part of a show).
     """
     from swarmgpt.export import crazyswarm, skyc, tables, video
 
