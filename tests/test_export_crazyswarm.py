@@ -82,11 +82,12 @@ def rows_at(rows: np.ndarray, times: np.ndarray) -> np.ndarray:
     return out
 
 
-def run_fly_show(folder: Path, log: Path, interrupt_at: float | None = None) -> tuple[list[dict], str]:
+def run_fly_show(folder: Path, log: Path, interrupt_at: float | None = None,
+                 upload_s: float = 0.0) -> tuple[list[dict], str]:
     """Run the exported fly_show.py against the recording stand-in of crazyflie_py."""
     robots = json.loads((folder / "show.json").read_text())["robots"]
     env = {**os.environ, "PYTHONPATH": str(STANDIN), "RECORDING_STANDIN_LOG": str(log),
-           "RECORDING_STANDIN_ROBOTS": ",".join(robots)}
+           "RECORDING_STANDIN_ROBOTS": ",".join(robots), "RECORDING_STANDIN_UPLOAD_S": str(upload_s)}
     if interrupt_at is not None:
         env["RECORDING_STANDIN_INTERRUPT_AT"] = str(interrupt_at)
     result = subprocess.run([sys.executable, str(folder / "fly_show.py")], env=env,
@@ -261,6 +262,17 @@ def test_fly_show_starts_each_part_on_all_drones_at_once_and_uploads_the_next_in
                    and e["args"]["trajectoryId"] == k % 2 + 1 and starts[k - 1]["t"] <= e["t"] <= start["t"]]
         assert sorted(e["robots"][0] for e in uploads) == ["cf0", "cf1", "cf2", "cf3"]
         assert all(e["args"]["pieceOffset"] == (k % 2) * crazyswarm.PART_PIECES for e in uploads)
+
+
+def test_slow_uploads_delay_the_next_part_for_every_drone_alike_and_say_so(long_show, tmp_path):
+    trajectories, config = long_show
+    result = crazyswarm.write(trajectories, config, tmp_path / "cs")
+    longest = np.diff(result.part_starts).max()
+    upload_s = longest / 2  # four drones: uploading part 2 takes twice as long as any part flies
+    events, out = run_fly_show(tmp_path / "cs", tmp_path / "log.jsonl", upload_s=upload_s)
+    assert "LATE: part 2 starts" in out
+    starts = [e for e in events if e["command"] == "startTrajectory"]
+    assert len(starts) == len(result.part_starts) and all(len(e["robots"]) == 4 for e in starts)
 
 
 def test_ctrl_c_aborts_to_a_vertical_landing_from_where_the_trajectory_was(show, tmp_path):

@@ -7,7 +7,8 @@ appends one JSON line per command to the file named by ``RECORDING_STANDIN_LOG``
     {"command": "startTrajectory", "robots": ["cf0", ...], "args": {...}, "t": 3.0, "wall": ...}
 
 ``t`` is the stand-in's virtual clock (``timeHelper.sleep`` advances it at once), ``wall`` the
-real ``time.perf_counter()`` when the command was sent. ``RECORDING_STANDIN_INTERRUPT_AT`` (virtual
+real ``time.perf_counter()`` when the command was sent. ``RECORDING_STANDIN_UPLOAD_S`` (virtual
+seconds, default 0) is what each ``uploadTrajectory`` takes, as a radio upload would. ``RECORDING_STANDIN_INTERRUPT_AT`` (virtual
 seconds) makes a sleep raise KeyboardInterrupt when it crosses that time, like a Ctrl-C.
 The robots are read from ``RECORDING_STANDIN_ROBOTS`` (comma-separated names).
 """
@@ -23,6 +24,7 @@ class _Recorder:
         self.log = os.environ.get("RECORDING_STANDIN_LOG")
         interrupt = os.environ.get("RECORDING_STANDIN_INTERRUPT_AT")
         self.interrupt_at = float(interrupt) if interrupt else None
+        self.upload_s = float(os.environ.get("RECORDING_STANDIN_UPLOAD_S", "0"))
 
     def record(self, command, robots, **args):
         if self.log:
@@ -76,6 +78,7 @@ class RecordingStandInCrazyflie(_RecordingStandInCommands):
     def uploadTrajectory(self, trajectoryId, pieceOffset, trajectory):  # noqa: N802, N803
         self._send("uploadTrajectory", trajectoryId=trajectoryId, pieceOffset=pieceOffset,
                    pieces=trajectory.n_pieces(), duration=trajectory.duration)
+        self._recorder.now += self._recorder.upload_s  # upstream's upload blocks until done
 
     def goTo(self, goal, yaw, duration, relative=False, groupMask=0):  # noqa: N802, N803
         self._send("goTo", goal=[float(v) for v in goal], yaw=yaw, duration=duration,

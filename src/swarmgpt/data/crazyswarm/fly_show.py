@@ -129,6 +129,11 @@ def main():
     try:
         for part, (start_s, _) in enumerate(parts):
             wait_until(start_s)
+            late = clock.time() - begin - start_s
+            if late > 0.05:  # the uploads took longer than the part before: all wait together
+                print(f"LATE: part {part + 1} starts {late:.2f} s late (its upload took longer than "
+                      "the part before it); the swarm hovered at that part's end, together, and "
+                      "is now behind the song", flush=True)
             allcfs.startTrajectory(part % 2 + 1, timescale=1.0, reverse=False, relative=False)
             if part + 1 < len(parts):  # fill the other half of the memory while this part flies
                 upload(robots, trajectories, part + 1)
