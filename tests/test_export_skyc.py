@@ -23,7 +23,8 @@ CI has none, so the tests re-implement only the documented reading, never Skybru
 - skybrush-io/crazyflie-firmware, branch cm-develop at 02af8ac2d4e062d0395eeee0e2d80c16687f5df3,
   ``app/src/drone_show.c``: after the trajectory the drone lands to ``show.landingHeight``, and when
   that landing is over the high-level commander stops (motors off): the last point must be on
-  the ground.
+  the ground; ``app/src/preflight.c`` ``testHomePosition``: the estimate must be within 0.5 m of
+  home horizontally and vertically, so home is where the drone stands (the first point).
 """
 
 from __future__ import annotations
