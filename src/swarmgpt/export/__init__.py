@@ -2,10 +2,11 @@
 
 ``export_all`` writes any of :data:`FORMATS` into one folder::
 
-    OUT/crazyswarm/     cfN_partK.csv, crazyflies.yaml, fly_show.py, README.md, manifest.json
+    OUT/crazyswarm/     cfN_partK.csv, crazyflies.yaml, fly_show.py + show.json, README.md,
+                        manifest.json
     OUT/show.skyc       Skybrush show (trajectories, lights, cues, the song)
-    OUT/setpoints.csv   t,drone,x,y,z,vx,vy,vz,ax,ay,az,yaw at the control rate
-    OUT/lights.csv      t,drone,r,g,b cue table
+    OUT/setpoints.csv   t,drone,x,y,z,vx,vy,vz,ax,ay,az,yaw at the control rate, take-off to touchdown
+    OUT/lights.csv      t,drone,r,g,b cue table (from the take-off)
     OUT/show.mp4        3-D preview with the song; OUT/poster.png its poster frame
 
 Every file (and the crazyswarm folder as a whole) is written under a temporary name and renamed
@@ -50,7 +51,9 @@ def export_all(out_dir: Path, trajectories: Trajectories, config: SwarmConfig,
         the paths written, per format.
 
     Raises:
-        ExportError: an unknown format, or a format whose inputs are missing.
+        ExportError: an unknown format, a format whose inputs are missing, or a crazyswarm or
+            skyc export of a show that does not start and end on the ground (made before
+            take-off and landing were part of a show).
     """
     from swarmgpt.export import crazyswarm, skyc, tables, video
 
@@ -81,7 +84,8 @@ def export_all(out_dir: Path, trajectories: Trajectories, config: SwarmConfig,
         elif name == "setpoints":
             written[name] = [tables.write_setpoints(trajectories, out_dir / "setpoints.csv")]
         elif name == "lights":
-            written[name] = [tables.write_light_cues(lights, out_dir / "lights.csv")]
+            written[name] = [tables.write_light_cues(lights, out_dir / "lights.csv",
+                                                     float(trajectories.t[0]))]
         else:
             info = video.write(trajectories, config, out_dir / "show.mp4", out_dir / "poster.png",
                                lights, analysis, audio_path, title, video_size, video_fps)
