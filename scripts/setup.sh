@@ -72,9 +72,10 @@ else
   touch "$stamp"
 fi
 
-# --- the web viewer's three.js, served locally ---------------------------------------------
-if [[ -f web/package.json ]] && [[ ! -e web/node_modules/three/build/three.module.js ]]; then
-  log "installing three.js from the npm registry"
+# --- the web app's three.js and Swagger UI, served locally ----------------------------------
+if [[ -f web/package.json ]] && { [[ ! -e web/node_modules/three/build/three.module.js ]] ||
+                                 [[ ! -e web/node_modules/swagger-ui-dist/swagger-ui-bundle.js ]]; }; then
+  log "installing three.js and swagger-ui-dist from the npm registry"
   (cd web && npm install --no-audit --no-fund --silent)
 fi
 

@@ -15,6 +15,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from swarmgpt.show import load_show
+from swarmgpt.web import preview
 from swarmgpt.web.app import create_app
 from test_web_preview import click_song, handmade_show
 
@@ -37,12 +38,19 @@ def client(library):
 @pytest.fixture
 def saved(library, client):
     """A two-version show named 'turn' in the client's library."""
-    handmade_show(library / "shows" / "turn", n_drones=3, versions=2)
+    handmade_show(library / "turn", n_drones=3, versions=2)
     return "turn"
 
 
 def detail(response):
     return response.json()["detail"]
+
+
+def preview_of(client, name, version=None):
+    """The decoded preview (the test client undoes the gzip of the wire)."""
+    response = client.get(f"/api/shows/{name}/preview" + (f"?version={version}" if version else ""))
+    assert response.status_code == 200, response.text
+    return preview.decode(response.content)
 
 
 def wav_bytes(tmp_path, seconds=1.0):
@@ -61,20 +69,23 @@ def events_of(client, job_id):
 
 def test_library_lists_opens_and_previews_a_show(client, saved):
     assert client.get("/api/shows").json() == [
-        {"name": "turn", "versions": 2, "current_version": 2, "safe": True, "busy": False}]
+        {"name": "turn", "versions": 2, "current_version": 2, "safe": True, "on_beat": True,
+         "busy": False}]
     show = client.get("/api/shows/turn").json()
     assert show["current_version"] == 2 and show["n_drones"] == 3
     assert [v["version"] for v in show["versions"]] == [1, 2]
     assert show["certificate"]["safe"] is True and show["filter_hints"] == []
-    preview = client.get("/api/shows/turn/preview").json()
-    assert preview["format"] == "swarmgpt.preview/1" and preview["version"] == 2
-    assert client.get("/api/shows/turn/preview?version=1").json()["version"] == 1
+    assert show["certificate"]["on_beat"] is True
+    assert show["brief"] is None and [v["brief"] for v in show["versions"]] == [None, None]
+    shown = preview_of(client, "turn")
+    assert shown["format"] == "swarmgpt.preview/2" and shown["version"] == 2
+    assert preview_of(client, "turn", version=1)["version"] == 1
 
 
 def test_switching_versions(client, saved):
     chosen = client.post("/api/shows/turn/versions/1/select")
     assert chosen.status_code == 200 and chosen.json()["current_version"] == 1
-    assert client.get("/api/shows/turn/preview").json()["version"] == 1
+    assert preview_of(client, "turn")["version"] == 1
     missing = client.post("/api/shows/turn/versions/7/select")
     assert missing.status_code == 400 and "no version 7" in detail(missing)
 
@@ -82,7 +93,7 @@ def test_switching_versions(client, saved):
 def test_song_streams_with_ranges_for_seeking(client, saved, library):
     whole = client.get("/api/shows/turn/song")
     assert whole.status_code == 200 and whole.headers["content-type"] == "audio/wav"
-    assert whole.content == load_show(library / "shows" / "turn").song.read_bytes()
+    assert whole.content == load_show(library / "turn").song.read_bytes()
     part = client.get("/api/shows/turn/song", headers={"Range": "bytes=100-199"})
     assert part.status_code == 206 and part.content == whole.content[100:200]
 
@@ -94,7 +105,7 @@ def test_download_the_show_folder_as_zip(client, saved, library):
     manifest = json.loads(archive.read("turn/show.json"))
     version2 = next(e for e in manifest["versions"] if e["version"] == 2)
     assert f"turn/versions/{version2['dir']}/trajectories.npz" in archive.namelist()
-    assert archive.read(f"turn/{manifest['song']}") == load_show(library / "shows" / "turn").song.read_bytes()
+    assert archive.read(f"turn/{manifest['song']}") == load_show(library / "turn").song.read_bytes()
 
 
 def test_rename_and_delete(client, saved, library):
@@ -103,7 +114,7 @@ def test_rename_and_delete(client, saved, library):
     assert client.get("/api/shows/spin 2/preview").status_code == 200
     assert client.delete("/api/shows/spin 2").json() == {"deleted": "spin 2"}
     assert client.get("/api/shows").json() == []
-    assert not (library / "shows" / "spin 2").exists()
+    assert not (library / "spin 2").exists()
 
 
 def test_unknown_show_is_a_404_with_a_message(client):
@@ -120,8 +131,7 @@ def test_path_traversal_in_names_is_refused(client, saved, library, name):
     assert renamed.status_code == 400 and "show name" in detail(renamed)
     created = client.post("/api/shows", json={"name": name, "song": "demo", "prompt": "x"})
     assert created.status_code == 400 and "show name" in detail(created)
-    assert sorted(p.name for p in library.iterdir()) == ["shows", "songs"]
-    assert [p.name for p in (library / "shows").iterdir()] == ["turn"]
+    assert sorted(p.name for p in library.iterdir()) == [".songs", "turn"]
 
 
 def test_traversal_through_the_url_never_reaches_the_file_system(client, saved):
@@ -148,7 +158,7 @@ def test_upload_a_song_and_find_it_listed(client, tmp_path, library):
     song = response.json()
     assert song["name"] == "my song.wav" and song["bytes"] == len(data)
     assert song["id"].endswith(".wav") and "/" not in song["id"]
-    assert (library / "songs" / song["id"]).read_bytes() == data
+    assert (library / ".songs" / song["id"]).read_bytes() == data
     assert client.get("/api/songs").json()["uploaded"] == [song]
     assert not (tmp_path / "my song.wav").exists()
 
@@ -158,7 +168,7 @@ def test_oversized_upload_is_refused(client, tmp_path, library):
     response = client.post("/api/songs", files={"file": ("big.wav", data, "audio/wav")})
     assert response.status_code == 413
     assert "larger than the limit of 0.4 MB" in detail(response)
-    assert list((library / "songs").iterdir()) == []
+    assert list((library / ".songs").iterdir()) == []
 
 
 def test_oversized_upload_without_a_length_is_cut_off_while_reading(library, tmp_path):
@@ -167,7 +177,7 @@ def test_oversized_upload_without_a_length_is_cut_off_while_reading(library, tmp
     songs = Library(library, max_upload_bytes=10_000)
     with pytest.raises(TooLargeError, match="larger than the limit"):
         songs.save_upload(io.BytesIO(wav_bytes(tmp_path)), "clicks.wav")
-    assert list((library / "songs").iterdir()) == []
+    assert list((library / ".songs").iterdir()) == []
 
 
 @pytest.mark.parametrize("filename, content, message", [
@@ -178,7 +188,7 @@ def test_oversized_upload_without_a_length_is_cut_off_while_reading(library, tmp
 def test_non_audio_upload_is_refused(client, library, filename, content, message):
     response = client.post("/api/songs", files={"file": (filename, content, "audio/wav")})
     assert response.status_code == 400 and message in detail(response)
-    assert list((library / "songs").iterdir()) == []
+    assert list((library / ".songs").iterdir()) == []
 
 
 def test_upload_without_a_file_field(client):
@@ -254,12 +264,14 @@ def test_create_from_a_choreography_streams_every_stage(client, tmp_path, librar
     assert events[-1]["type"] == "done", events[-1]
     stages = [e["stage"] for e in events if e["type"] == "progress"]
     assert [s for i, s in enumerate(stages) if s not in stages[:i]] == [
-        "analyse", "render", "filter", "certify", "save"]
+        "analyse", "render", "filter", "certify", "save", "preview"]
     assert [e["seq"] for e in events] == list(range(1, len(events) + 1))
     result = events[-1]["result"]
     assert result["show"] == "clicks" and result["version"] == 1
-    preview = client.get("/api/shows/clicks/preview").json()
-    assert preview["n_drones"] == 3 and preview["certificate"]["safe"] == result["safe"]
+    shown = preview_of(client, "clicks")
+    assert shown["n_drones"] == 3 and shown["certificate"]["safe"] == result["safe"]
+    stages = [e["stage"] for e in events if e["type"] == "progress"]
+    assert stages[-1] == "preview"  # built by the job, so the page opens it at once
     assert client.get(f"/api/jobs/{started.json()['id']}").json()["state"] == "done"
 
 
@@ -270,7 +282,7 @@ def test_a_job_can_be_cancelled(client, tmp_path, library):
     assert client.post(f"/api/jobs/{job['id']}/cancel").status_code == 200
     events = events_of(client, job["id"])
     assert events[-1]["type"] == "cancelled"
-    assert not (library / "shows" / "stopped").exists()
+    assert not (library / "stopped").exists()
     # the name is free again, and the server still serves
     again = client.post("/api/shows", json={"name": "stopped", "song": song, "drones": 3,
                                             "choreography": ROTATE})
@@ -308,7 +320,7 @@ def test_a_dead_model_endpoint_fails_the_job_with_a_clear_message(client, tmp_pa
 
 
 def test_rename_onto_an_existing_show_is_a_conflict(client, saved, library):
-    handmade_show(library / "shows" / "other", n_drones=2)
+    handmade_show(library / "other", n_drones=2)
     response = client.patch("/api/shows/turn", json={"name": "other"})
     assert response.status_code == 409 and "already exists" in detail(response)
     assert sorted(s["name"] for s in client.get("/api/shows").json()) == ["other", "turn"]

@@ -99,7 +99,7 @@ def scene_positions(page, n: int) -> np.ndarray:
 def test_the_scene_follows_the_audio_clock(tmp_path, browser_page):
     page, errors = browser_page
     library = tmp_path / "library"
-    show = handmade_show(library / "shows" / "crossing", n_drones=4, collide=True)
+    show = handmade_show(library / "crossing", n_drones=4, collide=True)
     flown = show.current.trajectories
     with LiveServer(library) as server:
         page.goto(server.url)
@@ -194,7 +194,7 @@ def test_create_play_refine_and_export_in_the_browser(tmp_path, browser_page):
         page.evaluate("document.getElementById('audio').pause()")
         paused_at = page.evaluate("document.getElementById('audio').currentTime")
         page.wait_for_function(f"Math.abs(swarmgpt.sceneTime() - {paused_at}) < 1e-6")
-        flown = load_show(library / "shows" / "clicks").current.trajectories
+        flown = load_show(library / "clicks").current.trajectories
         expected = np.array([[np.interp(paused_at, flown.t, flown.pos[d, :, axis])
                               for axis in range(3)] for d in range(3)])
         np.testing.assert_allclose(scene_positions(page, 3), expected, atol=2e-3)

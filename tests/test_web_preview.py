@@ -1,4 +1,5 @@
-"""The viewer's payload from a saved show, checked against independent brute-force numbers.
+"""The viewer's preview of a saved show (swarmgpt.preview/2, through its binary container),
+checked against independent brute-force numbers.
 
 ``handmade_show`` writes a complete show folder whose trajectories are built here by hand (a
 slow turn, one known 10 cm push, optionally one known collision) and whose certificate states
@@ -7,7 +8,7 @@ what was built; the web tests use it wherever they need a show but not the pipel
 
 from __future__ import annotations
 
-import json
+import gzip
 import tempfile
 from itertools import combinations
 from pathlib import Path
@@ -16,12 +17,14 @@ import numpy as np
 import pytest
 import soundfile as sf
 
+from swarmgpt import pipeline
 from swarmgpt.config import load_config
 from swarmgpt.motion.types import Action, Choreography, Reference
 from swarmgpt.music.types import analysis_from_beats
 from swarmgpt.safety.types import SafetyReport, Trajectories, Violation
 from swarmgpt.show import ShowVersion, add_version, load_show, now_iso, save_new_show
-from swarmgpt.web.preview import pair_minima, preview_payload, resample, window_reduce
+from swarmgpt.web import preview
+from swarmgpt.web.preview import closest_pair_distance, resample, window_reduce
 
 RATE = 100.0  # Hz of the hand-built trajectories
 PUSH = (2.0, 3.0)  # s: drone 0 flies 10 cm above its design in this interval
@@ -40,12 +43,13 @@ def click_song(path: Path, duration: float = 6.0, bpm: float = 120.0, rate: int 
 
 
 def handmade_version(number: int, n_drones: int, duration: float, collide: bool,
-                     turn_deg: float = 90.0) -> tuple[ShowVersion, object]:
+                     turn_deg: float = 90.0, t_start: float = 0.0) -> tuple[ShowVersion, object]:
+    """``t_start`` < 0: the flight begins before the song (as a take-off does)."""
     config = load_config(None, drones=n_drones)
-    t = np.arange(int(round(duration * RATE)) + 1) / RATE
+    t = t_start + np.arange(int(round((duration - t_start) * RATE)) + 1) / RATE
     start = config.positions
     centre = start.mean(axis=0)
-    angle = np.radians(turn_deg) * t / duration
+    angle = np.radians(turn_deg) * (t - t_start) / (duration - t_start)
     cos, sin = np.cos(angle)[None, :], np.sin(angle)[None, :]
     dx, dy = (start[:, 0] - centre[0])[:, None], (start[:, 1] - centre[1])[:, None]
     designed = np.stack([centre[0] + cos * dx - sin * dy, centre[1] + sin * dx + cos * dy,
@@ -65,13 +69,13 @@ def handmade_version(number: int, n_drones: int, duration: float, collide: bool,
                           waypoint_mask=np.ones((n_drones, waypoint_beats.size), bool),
                           waypoint_beats=waypoint_beats)
     control_rate = 8.0
-    steps = int(duration * control_rate) + 1
+    steps = int((duration - t_start) * control_rate) + 1
     fallback = np.zeros((steps, n_drones), int)
-    fallback[int(PUSH[0] * control_rate), 0] = 1
+    fallback[int((PUSH[0] - t_start) * control_rate), 0] = 1
     trajectories = Trajectories(
         rate_hz=RATE, t=t, pos=flown, vel=np.gradient(flown, t, axis=1),
         acc=np.gradient(np.gradient(flown, t, axis=1), t, axis=1), control_rate_hz=control_rate,
-        ref_pos=resample(t, flown, np.arange(steps) / control_rate),
+        ref_pos=resample(t, flown, t_start + np.arange(steps) / control_rate),
         ref_vel=np.zeros((n_drones, steps, 3)), iterations=np.full((steps, n_drones), 20),
         converged=np.ones((steps, n_drones), bool), residual=np.zeros((steps, n_drones)),
         fallback=fallback)
@@ -97,9 +101,9 @@ def handmade_version(number: int, n_drones: int, duration: float, collide: bool,
 
 
 def handmade_show(folder: Path, n_drones: int = 3, duration: float = 6.0, collide: bool = False,
-                  versions: int = 1):
+                  versions: int = 1, t_start: float = 0.0):
     """Save a show folder with ``versions`` hand-made versions (each turns a little further)."""
-    first, config = handmade_version(1, n_drones, duration, collide)
+    first, config = handmade_version(1, n_drones, duration, collide, t_start=t_start)
     beats = np.arange(0.5, duration, 0.5)
     chords = ["C:maj" if (i // 4) % 2 == 0 else "A:min" for i in range(beats.size)]
     with tempfile.TemporaryDirectory() as scratch:  # the show keeps its own copy of the song
@@ -107,7 +111,7 @@ def handmade_show(folder: Path, n_drones: int = 3, duration: float = 6.0, collid
         show = save_new_show(folder, song, analysis_from_beats(beats, chords, duration), config, first)
     for number in range(2, versions + 1):
         show = add_version(show, handmade_version(number, n_drones, duration, collide,
-                                                  turn_deg=90.0 * number)[0])
+                                                  turn_deg=90.0 * number, t_start=t_start)[0])
     return show
 
 
@@ -127,50 +131,65 @@ def unsafe_show(tmp_path):
     return handmade_show(tmp_path / "unsafe", n_drones=4, collide=True)
 
 
-def frames(payload, key, width=3):
-    return np.asarray(payload[key], dtype=float).reshape(payload["n_frames"], payload["n_drones"], width)
+def preview_of(show):
+    """The preview as the browser gets it: encoded, compressed, then decoded."""
+    wire = preview.compress(preview.encode(preview.preview_arrays(show)))
+    return preview.decode(gzip.decompress(wire))
 
 
-def test_positions_are_the_flown_trajectories_at_the_preview_rate(unsafe_show):
-    payload = preview_payload(unsafe_show)
+def frame_times(payload):
+    return payload["t0"] + np.arange(payload["n_frames"]) / payload["rate_hz"]
+
+
+def test_positions_are_the_flown_trajectories_at_the_preview_rate_within_a_millimetre(unsafe_show):
+    payload = preview_of(unsafe_show)
     flown = unsafe_show.current.trajectories
-    assert payload["rate_hz"] == 25.0 and payload["n_drones"] == 4
+    assert payload["format"] == "swarmgpt.preview/2"
+    assert payload["rate_hz"] == 25.0 and payload["n_drones"] == 4 and payload["t0"] == 0.0
     assert payload["n_frames"] == int(6.0 * 25) + 1
-    positions = frames(payload, "positions")
     step = int(RATE / 25)  # every 4th 100 Hz sample is a preview frame
-    np.testing.assert_allclose(positions, flown.pos[:, ::step].transpose(1, 0, 2), atol=1e-4)
+    error = np.abs(payload["positions"] - flown.pos[:, ::step].transpose(1, 0, 2))
+    assert error.max() <= preview.POSITION_STEP_M / 2 + 1e-9
 
 
 def test_min_distance_curve_matches_brute_force_and_shows_the_collision(unsafe_show):
-    payload = preview_payload(unsafe_show)
+    payload = preview_of(unsafe_show)
     flown = unsafe_show.current.trajectories
-    scaled, euclid = brute_force_minima(flown.pos, unsafe_show.config.theta)
+    scaled, _ = brute_force_minima(flown.pos, unsafe_show.config.theta)
     frame_of_sample = np.floor(flown.t * 25 + 0.5).astype(int)
+    curve = payload["min_scaled_distance"]
     for k in (0, 50, 100, 110, 149):
         window = frame_of_sample == k
-        assert payload["min_scaled_distance"][k] == pytest.approx(scaled[window].min(), abs=1e-4)
-        assert payload["min_distance_m"][k] == pytest.approx(euclid[window].min(), abs=1e-4)
-    curve = np.asarray(payload["min_scaled_distance"])
-    times = np.arange(payload["n_frames"]) / 25
+        assert curve[k] == pytest.approx(scaled[window].min(), abs=1e-4)
+    times = frame_times(payload)
     inside = (times > COLLISION[0] + 0.05) & (times < COLLISION[1] - 0.05)
     assert curve[inside].max() < 1e-6
     assert curve[times < COLLISION[0] - 0.1].min() >= 1.0
 
 
+def test_a_big_show_measures_its_curves_on_the_frames(unsafe_show, monkeypatch):
+    monkeypatch.setattr(preview, "DENSE_SAMPLE_BUDGET", 0)
+    payload = preview_of(unsafe_show)
+    at_frames = resample(unsafe_show.current.trajectories.t, unsafe_show.current.trajectories.pos,
+                         frame_times(payload))
+    scaled, _ = brute_force_minima(at_frames, unsafe_show.config.theta)
+    np.testing.assert_allclose(payload["min_scaled_distance"], scaled, atol=1e-5)
+
+
 def test_deviation_shows_where_the_flight_left_the_design(unsafe_show):
-    payload = preview_payload(unsafe_show)
-    deviation = np.asarray(payload["deviation_max_m"])
-    times = np.arange(payload["n_frames"]) / 25
+    payload = preview_of(unsafe_show)
+    deviation = payload["deviation_max_m"]
+    times = frame_times(payload)
     pushed = (times > PUSH[0] + 0.05) & (times < PUSH[1] - 0.05)
     assert deviation[pushed] == pytest.approx(0.1, abs=1e-6)
     calm = (times < PUSH[0] - 0.05) | ((times > PUSH[1] + 0.05) & (times < COLLISION[0] - 0.05))
     assert deviation[calm].max() < 1e-6
     # the mean over 4 drones of one 10 cm push
-    assert np.asarray(payload["deviation_mean_m"])[pushed] == pytest.approx(0.025, abs=1e-6)
+    assert payload["deviation_mean_m"][pushed] == pytest.approx(0.025, abs=1e-6)
 
 
 def test_certificate_offenders_fallbacks_and_music_annotations(unsafe_show):
-    payload = preview_payload(unsafe_show)
+    payload = preview_of(unsafe_show)
     assert payload["certificate"]["safe"] is False
     assert payload["offending_pairs"] == [{
         "drones": [0, 1], "t_start": 4.0, "t_end": 4.5, "value": 0.0,
@@ -181,35 +200,47 @@ def test_certificate_offenders_fallbacks_and_music_annotations(unsafe_show):
     assert [b["bar"] for b in beats[:5]] == [True, False, False, False, True]
     assert payload["chords"][0] == {"start": 0.5, "end": 2.5, "label": "C:maj"}
     assert payload["chords"][1]["label"] == "A:min" and payload["chords"][1]["start"] == 2.5
-    assert payload["chords"][-1]["end"] == payload["duration"]
-    colors = np.asarray(payload["colors"])
-    assert colors.size == payload["n_frames"] * 4 * 3 and colors.min() >= 0 and colors.max() <= 255
+    assert payload["chords"][-1]["end"] == payload["song_duration"]
+    lights = pipeline.show_lights(unsafe_show, rate_hz=25.0).at(frame_times(payload))
+    expected = np.round(np.clip(lights, 0, 1) * 255).astype(np.uint8).transpose(1, 0, 2)
+    np.testing.assert_array_equal(payload["colors"], expected)
     assert payload["arena"]["min"] == list(unsafe_show.config.arena.min)
-    json.dumps(payload, allow_nan=False)
+
+
+def test_a_flight_that_takes_off_before_the_song_starts_its_frames_there(tmp_path):
+    show = handmade_show(tmp_path / "takeoff", n_drones=3, t_start=-2.0)
+    payload = preview_of(show)
+    flown = show.current.trajectories
+    assert payload["t0"] == -2.0 and payload["song_duration"] == 6.0
+    assert payload["n_frames"] == 8 * 25 + 1
+    at = frame_times(payload)
+    expected = resample(flown.t, flown.pos, at).transpose(1, 0, 2)
+    assert np.abs(payload["positions"] - expected).max() <= preview.POSITION_STEP_M / 2 + 1e-9
+    assert payload["fallbacks"] == [{"time": 2.0, "drones": [0]}]
 
 
 def test_one_drone_has_no_pairs(tmp_path):
-    payload = preview_payload(handmade_show(tmp_path / "solo", n_drones=1))
-    assert set(payload["min_scaled_distance"]) == {None}
-    json.dumps(payload, allow_nan=False)
+    payload = preview_of(handmade_show(tmp_path / "solo", n_drones=1))
+    assert np.isnan(payload["min_scaled_distance"]).all()
 
 
 def test_an_earlier_version_previews_its_own_trajectories(tmp_path):
     show = handmade_show(tmp_path / "two", versions=2)
-    first, second = load_show(show.folder, 1), load_show(show.folder, 2)
-    a, b = preview_payload(first), preview_payload(second)
+    a, b = preview_of(load_show(show.folder, 1)), preview_of(load_show(show.folder, 2))
     assert (a["version"], b["version"]) == (1, 2)
     assert not np.allclose(a["positions"], b["positions"])
 
 
-def test_pair_minima_in_chunks_equals_the_pair_loop():
-    rng = np.random.default_rng(0)
-    pos = rng.normal(size=(30, 3000, 3))
-    theta = np.array([0.5, 0.5, 1.2])
-    chunked = pair_minima(pos, theta)  # 435 pairs: several time chunks
-    expected = brute_force_minima(pos, theta)
-    np.testing.assert_allclose(chunked[0], expected[0], rtol=1e-12)
-    np.testing.assert_allclose(chunked[1], expected[1], rtol=1e-12)
+@pytest.mark.parametrize("n_drones, grid", [(2, False), (30, False), (64, True)])
+def test_closest_pair_distance_equals_the_pair_loop(n_drones, grid):
+    rng = np.random.default_rng(n_drones)
+    pos = rng.normal(size=(n_drones, 400, 3))
+    if grid:  # a formation on a grid, where many pairs tie
+        side = np.arange(8) * 0.5
+        pos = np.stack(np.meshgrid(side, side, [1.0]), axis=-1).reshape(-1, 1, 3) + 0.0 * pos
+    theta = np.array([0.25, 0.25, 0.6])
+    np.testing.assert_allclose(closest_pair_distance(pos, theta),
+                               brute_force_minima(pos, theta)[0], rtol=1e-12)
 
 
 def test_resample_and_window_reduce():
@@ -224,6 +255,13 @@ def test_resample_and_window_reduce():
     assert window_reduce(series, t, 1 / 0.3, 7, "min")[1] == 2.0
     assert window_reduce(series, t, 1 / 0.3, 7, "max")[1] == 4.0
     assert window_reduce(series, t, 1 / 0.3, 7, "mean")[1] == pytest.approx(3.0)
+    # frames that start before the samples: frame 1 of t0 = -0.3 covers [-0.15, 0.15)
+    assert window_reduce(series, t, 1 / 0.3, 8, "max", t0=-0.3)[1] == 1.0
     # more frames than samples: empty frames take the nearest later sample
     sparse = window_reduce(np.array([5.0, 7.0]), np.array([0.0, 1.0]), 4.0, 5, "max")
     np.testing.assert_array_equal(sparse, [5.0, 7.0, 7.0, 7.0, 7.0])
+
+
+def test_the_container_refuses_other_bytes():
+    with pytest.raises(ValueError, match="not a swarmgpt preview"):
+        preview.decode(b"{}")

@@ -111,6 +111,18 @@ def create_from_file(song: Path, config: SwarmConfig, choreography_path: Path, o
     return _create(song, config, out, beats, report, timings, read)
 
 
+def create_from_choreography(song: Path, config: SwarmConfig, choreography: Any, out: Path,
+                             beats: str = "track", report: Reporter = _silent,
+                             timings: dict[str, float] | None = None) -> Show:
+    """A show from a choreography given as data (a file's parsed JSON), e.g. from the web app:
+    its problems are reported as the "choreography"'s, never under a file name."""
+    def read(analysis: MusicAnalysis) -> _Design:
+        return _Design(motion.parse_choreography(choreography, analysis, config),
+                       note="choreography given as data")
+
+    return _create(song, config, out, beats, report, timings, read)
+
+
 def _attempt_reporter(report: Reporter) -> Callable[[Any, int], None]:
     """Tell the reporter about every answer as it arrives: what the model got wrong, and when a
     part is done."""

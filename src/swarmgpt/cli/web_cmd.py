@@ -10,8 +10,11 @@ import typer
 def serve(
     host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on."),
     port: int = typer.Option(8000, "--port", help="Port to listen on."),
-    library: Path = typer.Option(Path("shows"), "--library",
-                                 help="Folder for saved shows and uploaded songs (created when missing)."),
+    library: Path = typer.Option(
+        Path("shows"), "--library",
+        help="The show library: a folder of show folders, where `swarmgpt demo` and `swarmgpt "
+             "create --out shows/NAME` write by default (created when missing). Given a show "
+             "folder, serves the library that holds it."),
     max_upload_mb: float = typer.Option(50.0, "--max-upload-mb", help="Largest song upload accepted, MB."),
     workers: int = typer.Option(2, "--workers", help="Jobs (create/refine) that run at the same time."),
 ) -> None:
@@ -20,8 +23,13 @@ def serve(
 
     from swarmgpt.web.app import create_app
 
+    if (library / "show.json").is_file():
+        typer.echo(f"{library} is a show folder: serving the library that holds it")
+        library = library.resolve().parent
     app = create_app(library, max_upload_bytes=int(max_upload_mb * 1e6), workers=workers)
-    typer.echo(f"swarmgpt web app on http://{host}:{port}/  (library: {library.resolve()})")
+    typer.echo(f"swarmgpt web app on http://{host}:{port}/  (library: {library.resolve()}; "
+               "its shows are the folders the CLI takes: swarmgpt check "
+               f"{library}/NAME)")
     uvicorn.run(app, host=host, port=port, log_level="warning")
 
 

@@ -3,7 +3,9 @@
 The API adds no show logic of its own: creating, refining and exporting call the same functions
 as the CLI (``swarmgpt.pipeline``, ``swarmgpt.show``, ``swarmgpt.export``) on a worker thread
 (:mod:`swarmgpt.web.jobs`), and stream their progress as server-sent events. Every error is a
-JSON object ``{"detail": "one readable line"}`` with a fitting status code.
+JSON object ``{"detail": "one readable line"}`` with a fitting status code, naming what the
+person gave (the field, the action, the uploaded file's name): never a server path, a temporary
+name or a traceback (:func:`public_message`).
 """
 
 from __future__ import annotations
@@ -11,9 +13,12 @@ from __future__ import annotations
 import asyncio
 import collections
 import contextlib
+import gzip
+import hashlib
 import io
 import json
-import tempfile
+import logging
+import re
 import threading
 import tomllib
 import zipfile
@@ -22,28 +27,36 @@ from typing import Any, AsyncIterator, Literal
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
+from fastapi.openapi.docs import get_swagger_ui_html
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response, StreamingResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, Field
 
 from swarmgpt import __version__, export, music, pipeline
+from swarmgpt.atomic import write_atomic
 from swarmgpt.config import SwarmConfig, config_from_dict, load_config
 from swarmgpt.errors import SwarmGPTError
 from swarmgpt.safety.hints import crowding_hints
-from swarmgpt.show import Show, load_show, select_version
+from swarmgpt.show import load_show, select_version
+from swarmgpt.web import preview
 from swarmgpt.web.jobs import Job, JobManager
 from swarmgpt.web.library import (AUDIO_TYPES, DEFAULT_MAX_UPLOAD_BYTES, ConflictError, Library,
                                   NotFoundError, RequestError, TooLargeError, check_show_name)
-from swarmgpt.web.preview import preview_payload
-from swarmgpt.web.vendor import STATIC_DIR, THREE_FILES, three_dir
+from swarmgpt.web.vendor import STATIC_DIR, VENDOR_FILES, package_dir
 
 DEMO_SONG_ID = "demo"
+#: Largest show ZIP accepted by the import action, and largest it may unpack to.
+DEFAULT_MAX_IMPORT_BYTES = 2_000_000_000
 MAX_CONFIG_CHARS = 200_000
 #: How often an event stream looks for new events, and sends a keep-alive comment, s.
 EVENT_POLL_S = 0.1
 KEEPALIVE_S = 15.0
 AUDIO_MEDIA_TYPES = {".wav": "audio/wav", ".flac": "audio/flac", ".ogg": "audio/ogg",
                      ".mp3": "audio/mpeg"}
+PREVIEW_MEDIA_TYPE = "application/vnd.swarmgpt.preview"
+log = logging.getLogger(__name__)
+#: An absolute file path inside a message (not the path part of a URL such as http://host/v1).
+_ABSOLUTE_PATH = re.compile(r"(?<![\w:/.~-])(?:/[\w.+~@-]+)+/?")
 
 
 # --- request bodies ------------------------------------------------------------------------
@@ -85,6 +98,20 @@ class Export(BaseModel):
 
 # --- helpers -------------------------------------------------------------------------------
 
+def public_message(text: str, library_root: Path, aliases: dict[str, str] | None = None) -> str:
+    """``text`` as the person may read it: what they gave instead of where the server keeps it.
+
+    ``aliases`` first (a stored song's path becomes its uploaded file's name); then a path inside
+    the library becomes the show's folder name (``shows/NAME`` in the CLI is ``NAME`` here); any
+    other absolute path becomes its last part.
+    """
+    for path, name in sorted((aliases or {}).items(), key=lambda item: -len(item[0])):
+        text = text.replace(path, name)
+    root = str(library_root)
+    text = text.replace(root + "/", "").replace(root, "the library")
+    return _ABSOLUTE_PATH.sub(lambda match: Path(match.group(0)).name or "/", text)
+
+
 def check_llm(spec: str) -> str:
     """Only the embedded model or a URL: a browser must not name files on the server."""
     if spec == "local" or spec.startswith(("http://", "https://")):
@@ -110,13 +137,23 @@ def bundled_songs() -> list[dict[str, Any]]:
 
 
 def show_summary(name: str, folder: Path, busy: Job | None) -> dict[str, Any]:
+    """A show for the page: versions (each with its "asked -> got" brief where known), the
+    conversation, the current certificate (``safe`` to fly and ``on_beat``) and filter hints."""
     show = load_show(folder)
-    return {"name": name, "song": show.title, "duration": show.analysis.duration,
+    # The brief says what was asked and what the version got; shows made before it have none.
+    current_brief = getattr(show.current, "brief", None)
+    versions = [{**entry, "brief": current_brief if entry["version"] == show.current.number
+                 else entry.get("brief")} for entry in show.versions]
+    trajectories = show.current.trajectories
+    return {"name": name, "folder": name, "song": show.title, "duration": show.analysis.duration,
             "tempo_bpm": show.analysis.tempo_bpm, "n_beats": show.analysis.n_beats,
             "n_drones": show.config.n_drones, "current_version": show.current.number,
-            "versions": list(show.versions), "conversation": list(show.conversation),
+            "phases": None if getattr(trajectories, "phases", None) is None
+            else [float(p) for p in trajectories.phases],
+            "versions": versions, "conversation": list(show.conversation),
+            "brief": current_brief,
             "certificate": show.current.report.to_dict(),
-            "filter_hints": crowding_hints(show.current.trajectories, show.current.report, show.config),
+            "filter_hints": crowding_hints(trajectories, show.current.report, show.config),
             "busy": busy.summary() if busy else None}
 
 
@@ -144,27 +181,73 @@ def exports_folder(show_folder: Path, version: int) -> Path:
 
 
 class PreviewCache:
-    """Preview JSON of recently opened versions, keyed by show folder, version and the time
-    the manifest was written (so a replaced or re-made show is computed afresh)."""
+    """Compressed previews (``swarmgpt.preview/2``) of show versions, built once per version.
+
+    A preview is keyed by the files it is made from (their sizes and times), so a replaced,
+    re-made or re-certified version is built afresh; it is kept in memory (the last few) and as
+    a hidden file in the version's folder (``.preview-<key>.bin.gz``; not part of downloads),
+    so that opening a big show a second time, or after a restart, costs a file read.
+    """
 
     def __init__(self, size: int = 8):
         self.size = size
-        self._entries: collections.OrderedDict[tuple, bytes] = collections.OrderedDict()
+        self._entries: collections.OrderedDict[str, bytes] = collections.OrderedDict()
         self._lock = threading.Lock()
+        self._building: dict[str, threading.Lock] = {}
 
-    def get(self, show: Show) -> bytes:
-        key = (str(show.folder.resolve()), show.current.number,
-               (show.folder / "show.json").stat().st_mtime_ns)
+    @staticmethod
+    def locate(folder: Path, version: int | None) -> tuple[Path, str, int]:
+        """The version's folder, its preview key and its number, from the manifest alone."""
+        try:
+            manifest = json.loads((folder / "show.json").read_text())
+            number = int(version if version is not None else manifest["current_version"])
+            entry = next((e for e in manifest["versions"] if e["version"] == number), None)
+            if entry is None:
+                known = ", ".join(str(e["version"]) for e in manifest["versions"])
+                raise NotFoundError(f"version {number}: no such version (versions: {known})")
+            vdir = folder / "versions" / entry["dir"]
+            sources = [folder / manifest[k] for k in ("config", "analysis", "song")] + \
+                      [vdir / n for n in ("choreography.json", "reference.npz", "trajectories.npz",
+                                          "certificate.json")]
+            stamp = [preview.FORMAT, preview.PREVIEW_RATE_HZ, __version__]
+            for path in sources:
+                info = path.stat()
+                stamp.append((path.name, info.st_size, info.st_mtime_ns))
+        except (OSError, ValueError, KeyError, TypeError):
+            load_show(folder, version)  # says what is wrong with the folder
+            raise
+        return vdir, hashlib.sha256(json.dumps(stamp).encode()).hexdigest()[:20], number
+
+    def get(self, folder: Path, version: int | None = None) -> tuple[bytes, str, int]:
+        """(gzip-compressed preview, its key, the version number)."""
+        vdir, key, number = self.locate(folder, version)
         with self._lock:
             if key in self._entries:
                 self._entries.move_to_end(key)
-                return self._entries[key]
-        data = json.dumps(preview_payload(show), allow_nan=False).encode()
+                return self._entries[key], key, number
+            building = self._building.setdefault(key, threading.Lock())
+        with building:  # two pages asking at once build it once
+            stored = vdir / f".preview-{key}.bin.gz"
+            if stored.is_file():
+                data = stored.read_bytes()
+            else:
+                data = preview.compress(preview.encode(preview.preview_arrays(load_show(folder, number))))
+                self._store(vdir, stored, data)
         with self._lock:
+            self._building.pop(key, None)
             self._entries[key] = data
             while len(self._entries) > self.size:
                 self._entries.popitem(last=False)
-        return data
+        return data, key, number
+
+    @staticmethod
+    def _store(vdir: Path, stored: Path, data: bytes) -> None:
+        try:
+            for old in vdir.glob(".preview-*.bin.gz"):
+                old.unlink(missing_ok=True)
+            write_atomic(stored, data)
+        except OSError as exc:  # a read-only library: keep it in memory only
+            log.info("preview not stored in %s: %s", vdir, exc)
 
 
 def _sse(event: dict[str, Any]) -> str:
@@ -174,16 +257,21 @@ def _sse(event: dict[str, Any]) -> str:
 # --- the app -------------------------------------------------------------------------------
 
 def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLOAD_BYTES,
-               workers: int = 2) -> FastAPI:
+               workers: int = 2, max_import_bytes: int = DEFAULT_MAX_IMPORT_BYTES) -> FastAPI:
     """The web app over the show library in ``library_dir`` (created when missing).
 
     Args:
-        library_dir: where shows and uploaded songs live.
+        library_dir: where shows live (the CLI's ``shows/`` by default) and uploaded songs.
         max_upload_bytes: largest song upload accepted.
         workers: jobs that run at the same time; more wait in a queue.
+        max_import_bytes: largest show ZIP the import action accepts.
     """
     library = Library(library_dir, max_upload_bytes)
-    jobs = JobManager(workers)
+
+    def public(text: str, aliases: dict[str, str] | None = None) -> str:
+        return public_message(text, library.root, aliases)
+
+    jobs = JobManager(workers, public=public)
     previews = PreviewCache()
 
     @contextlib.asynccontextmanager
@@ -191,7 +279,8 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
         yield
         jobs.shutdown()
 
-    app = FastAPI(title="swarmgpt", version=__version__, lifespan=lifespan,
+    app = FastAPI(title="swarmgpt", version=__version__, lifespan=lifespan, docs_url=None,
+                  redoc_url=None,
                   description="Turn a song and a few sentences into a safe drone-swarm show. "
                               "Long jobs return a job id; follow GET /api/jobs/{id}/events.")
     app.state.library = library
@@ -199,7 +288,7 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
 
     @app.exception_handler(SwarmGPTError)
     async def _input_error(_: Request, exc: SwarmGPTError) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=getattr(exc, "status", 400))
+        return JSONResponse({"detail": public(str(exc))}, status_code=getattr(exc, "status", 400))
 
     @app.exception_handler(RequestValidationError)
     async def _invalid_request(_: Request, exc: RequestValidationError) -> JSONResponse:
@@ -208,9 +297,11 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
         return JSONResponse({"detail": "; ".join(lines)}, status_code=422)
 
     @app.exception_handler(Exception)
-    async def _bug(_: Request, exc: Exception) -> JSONResponse:
-        return JSONResponse({"detail": f"internal error ({type(exc).__name__}: {exc}); "
-                                       "this is a bug in swarmgpt"}, status_code=500)
+    async def _bug(request: Request, exc: Exception) -> JSONResponse:
+        log.error("%s %s failed", request.method, request.url.path, exc_info=exc)
+        return JSONResponse({"detail": f"{request.method} {request.url.path}: internal error "
+                                       f"({type(exc).__name__}); this is a bug in swarmgpt, the "
+                                       "server's log has the details"}, status_code=500)
 
     # --- page and assets ---------------------------------------------------------------
 
@@ -220,15 +311,24 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
 
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
 
-    @app.get("/vendor/three/{path:path}", include_in_schema=False)
-    def three(path: str) -> FileResponse:
-        if path not in THREE_FILES:
-            raise NotFoundError(f"/vendor/three/{path}: not a served three.js file")
-        folder = three_dir()
+    @app.get("/vendor/{package}/{path:path}", include_in_schema=False)
+    def vendor(package: str, path: str) -> FileResponse:
+        if path not in VENDOR_FILES.get(package, ()):
+            raise NotFoundError(f"/vendor/{package}/{path}: not a served file")
+        folder = package_dir(package)
         if folder is None:
-            raise NotFoundError("three.js is not installed: run scripts/setup.sh "
+            raise NotFoundError(f"{package} is not installed: run scripts/setup.sh "
                                 "(it runs `npm install` in web/)")
-        return FileResponse(folder / path, media_type="text/javascript")
+        media = {".js": "text/javascript", ".css": "text/css", ".png": "image/png"}
+        return FileResponse(folder / path, media_type=media[Path(path).suffix])
+
+    @app.get("/docs", include_in_schema=False)
+    def docs() -> HTMLResponse:
+        # Swagger UI from our own server: the docs work offline.
+        return get_swagger_ui_html(openapi_url=app.openapi_url, title="swarmgpt API",
+                                   swagger_js_url="/vendor/swagger-ui/swagger-ui-bundle.js",
+                                   swagger_css_url="/vendor/swagger-ui/swagger-ui.css",
+                                   swagger_favicon_url="/vendor/swagger-ui/favicon-32x32.png")
 
     # --- songs -------------------------------------------------------------------------
 
@@ -253,8 +353,19 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
             raise RequestError("upload: send the song as the multipart field 'file'")
         return await asyncio.to_thread(library.save_upload, upload.file, upload.filename or "")
 
-    def song_file(song_id: str) -> Path:
-        return music.demo_song_path() if song_id == DEMO_SONG_ID else library.song_path(song_id)
+    def song_file(song_id: str) -> tuple[Path, dict[str, str]]:
+        """The song's file, and what to call that file in messages (the uploaded name)."""
+        if song_id == DEMO_SONG_ID:
+            path = music.demo_song_path()
+            return path, {str(path): path.name}
+        path = library.song_path(song_id)
+        return path, {str(path): library.song_name(song_id)}
+
+    def build_preview(folder: Path, report: Any) -> None:
+        """A job's last step: the new version's preview, so the page opens it at once."""
+        report("preview", 0.0, "preparing the 3-D preview")
+        data, _, _ = previews.get(folder)
+        report("preview", 1.0, f"preview ready ({len(data) / 1e6:.2f} MB)")
 
     # --- jobs ----------------------------------------------------------------------------
 
@@ -262,7 +373,7 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
               summary="Create a show (a job: analysis, design, filter, certificate, save)")
     def create_show(body: CreateShow) -> dict[str, Any]:
         folder = library.show_folder(body.name, must_exist=False)
-        song = song_file(body.song)
+        song, aliases = song_file(body.song)
         config = swarm_config(body)
         llm = check_llm(body.llm)
         if body.choreography is None and not body.prompt.strip():
@@ -270,19 +381,17 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
 
         def work(report: Any) -> dict[str, Any]:
             if body.choreography is not None:
-                with tempfile.TemporaryDirectory(dir=library.root) as scratch:
-                    design = Path(scratch) / "choreography.json"
-                    design.write_text(json.dumps(body.choreography))
-                    show = pipeline.create_from_file(song, config, design, folder,
-                                                     beats=body.beats, report=report)
+                show = pipeline.create_from_choreography(song, config, body.choreography, folder,
+                                                         beats=body.beats, report=report)
             else:
                 show = pipeline.create_from_prompt(song, config, body.prompt, folder, llm=llm,
                                                    model=body.model, modality=body.modality,
                                                    seed=body.seed, beats=body.beats, report=report)
+            build_preview(folder, report)
             return {"show": body.name, "version": show.current.number,
                     "safe": show.current.report.safe, "on_beat": show.current.report.on_beat}
 
-        return jobs.submit("create", body.name, work).summary()
+        return jobs.submit("create", body.name, work, aliases).summary()
 
     @app.post("/api/shows/{name}/refine", tags=["shows"], status_code=202,
               summary="Refine the current version in words (a job)")
@@ -293,6 +402,7 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
         def work(report: Any) -> dict[str, Any]:
             show = pipeline.refine_show(folder, body.message, llm=llm, model=body.model,
                                         report=report)
+            build_preview(folder, report)
             return {"show": name, "version": show.current.number, "safe": show.current.report.safe,
                     "on_beat": show.current.report.on_beat}
 
@@ -346,7 +456,7 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
     def list_shows() -> list[dict[str, Any]]:
         out = []
         for name in library.show_names():
-            manifest = json.loads((library.shows / name / "show.json").read_text())
+            manifest = json.loads((library.show_folder(name) / "show.json").read_text())
             current = next((v for v in manifest["versions"]
                             if v["version"] == manifest["current_version"]), {})
             out.append({"name": name, "versions": len(manifest["versions"]),
@@ -386,11 +496,37 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
         select_version(load_show(folder), number)
         return show_summary(name, folder, None)
 
-    @app.get("/api/shows/{name}/preview", tags=["shows"],
-             summary="What the 3-D viewer draws (swarmgpt.preview/1, see swarmgpt.web.preview)")
-    def preview(name: str, version: int | None = None) -> Response:
-        show = load_show(library.show_folder(name), version)
-        return Response(previews.get(show), media_type="application/json")
+    @app.post("/api/shows/import", tags=["shows"],
+              summary="Import a show folder sent as a ZIP (multipart field 'file'; 'name' optional)",
+              openapi_extra={"requestBody": {"required": True, "content": {"multipart/form-data": {
+                  "schema": {"type": "object", "required": ["file"],
+                             "properties": {"file": {"type": "string", "format": "binary"},
+                                            "name": {"type": "string"}}}}}}})
+    async def import_show(request: Request) -> dict[str, Any]:
+        form = await request.form(max_files=1, max_fields=4,
+                                  max_part_size=max_import_bytes + 1024)
+        upload, name = form.get("file"), form.get("name")
+        if upload is None or isinstance(upload, str):
+            raise RequestError("import: send the show folder's ZIP as the multipart field 'file'")
+        if name is not None and not isinstance(name, str):
+            raise RequestError("import: 'name' must be text")
+        chosen = await asyncio.to_thread(library.import_zip, upload.file, upload.filename or "",
+                                         check_show_name(name) if name else None, max_import_bytes)
+        return show_summary(chosen, library.show_folder(chosen), None)
+
+    @app.get("/api/shows/{name}/preview", tags=["shows"], response_class=Response,
+             summary="What the 3-D viewer draws: swarmgpt.preview/2, a compact binary (see "
+                     "swarmgpt.web.preview), gzip-compressed, cached per version (ETag)")
+    def show_preview(name: str, request: Request, version: int | None = None) -> Response:
+        data, key, number = previews.get(library.show_folder(name), version)
+        headers = {"ETag": f'"{key}"', "Cache-Control": "private, no-cache",
+                   "X-Show-Version": str(number), "Vary": "Accept-Encoding"}
+        if request.headers.get("if-none-match") == f'"{key}"':
+            return Response(status_code=304, headers=headers)
+        if "gzip" in request.headers.get("accept-encoding", ""):
+            return Response(data, media_type=PREVIEW_MEDIA_TYPE,
+                            headers={**headers, "Content-Encoding": "gzip"})
+        return Response(gzip.decompress(data), media_type=PREVIEW_MEDIA_TYPE, headers=headers)
 
     @app.get("/api/shows/{name}/song", tags=["shows"], summary="The show's song (supports Range)")
     def show_song(name: str) -> FileResponse:

@@ -53,6 +53,8 @@ class Job:
     _cancel: threading.Event = dataclasses.field(default_factory=threading.Event, repr=False)
     _lock: threading.Lock = dataclasses.field(default_factory=threading.Lock, repr=False)
     _seq: Any = dataclasses.field(default_factory=lambda: itertools.count(1), repr=False)
+    #: How a message is shown to the person (no server paths); the manager sets it.
+    public: Callable[[str], str] = dataclasses.field(default=str, repr=False)
 
     def _emit(self, **event: Any) -> None:
         with self._lock:
@@ -62,7 +64,8 @@ class Job:
         """The pipeline's reporter: records progress, or stops a cancelled job."""
         if self.cancel_requested:
             raise JobCancelled()
-        self._emit(type="progress", stage=stage, fraction=float(fraction), message=str(message))
+        self._emit(type="progress", stage=stage, fraction=float(fraction),
+                   message=self.public(str(message)))
 
     def request_cancel(self) -> None:
         self._cancel.set()
@@ -92,19 +95,25 @@ class Job:
 class JobManager:
     """Runs jobs on a small thread pool; at most one unfinished job per show."""
 
-    def __init__(self, workers: int = 2):
+    def __init__(self, workers: int = 2,
+                 public: Callable[[str, dict[str, str] | None], str] = lambda text, aliases: text):
+        """``public(text, aliases)`` rewrites every message a job shows (progress, errors) for
+        the person: ``aliases`` maps server paths to the names the person gave."""
+        self._public = public
         self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="swarmgpt-job")
         self._jobs: dict[str, Job] = {}
         self._lock = threading.Lock()
 
-    def submit(self, kind: str, show: str, work: Work) -> Job:
-        """Queue ``work`` for ``show``; refuses while another job for that show is unfinished."""
+    def submit(self, kind: str, show: str, work: Work, aliases: dict[str, str] | None = None) -> Job:
+        """Queue ``work`` for ``show``; refuses while another job for that show is unfinished.
+        ``aliases``: server paths the job's messages may name, and what to call them instead."""
         with self._lock:
             busy = self._unfinished(show)
             if busy is not None:
                 raise ConflictError(f"show {show!r}: busy with {busy.kind} job {busy.id}; "
                                     "wait for it or cancel it")
-            job = Job(id=uuid.uuid4().hex[:12], kind=kind, show=show)
+            job = Job(id=uuid.uuid4().hex[:12], kind=kind, show=show,
+                      public=lambda text: self._public(text, aliases))
             self._jobs[job.id] = job
         self._pool.submit(self._run, job, work)
         return job
@@ -119,11 +128,13 @@ class JobManager:
         except JobCancelled:
             job.finish("cancelled", message="cancelled")
         except SwarmGPTError as exc:
-            job.error = str(exc)
+            job.error = job.public(str(exc))
             job.finish("failed", message=job.error)
         except Exception as exc:  # a bug in swarmgpt: say so in the page, keep serving
             log.exception("job %s (%s of %s) crashed", job.id, job.kind, job.show)
-            job.error = f"internal error ({type(exc).__name__}: {exc}); this is a bug in swarmgpt"
+            job.error = job.public(f"{job.kind} {job.show!r}: internal error ({type(exc).__name__}: "
+                                   f"{exc}); this is a bug in swarmgpt, the server's log has the "
+                                   "details")
             job.finish("failed", message=job.error)
         else:
             job.result = result

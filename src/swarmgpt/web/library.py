@@ -1,10 +1,16 @@
-"""The web app's library on disk: saved shows and uploaded songs, with every name checked.
+"""The show library on disk, shared by the CLI and the web app, with every name checked.
 
-Layout under the library folder::
+Layout under the library folder (``shows/`` by default, where ``swarmgpt demo`` and
+``swarmgpt create --out shows/NAME`` write)::
 
-    shows/<name>/          show folders (swarmgpt.show format)
-    songs/<id>             uploaded songs, named by content: <sha256[:16]>.<ext>
-    songs/<id>.json        {"name": the uploader's file name, for display only}
+    <name>/                show folders (swarmgpt.show format), directly in the library
+    .songs/<id>            uploaded songs, named by content: <sha256[:16]>.<ext>
+    .songs/<id>.json       {"name": the uploader's file name, for display only}
+    .import-*/             an import being unpacked (removed when it ends)
+
+A show name starts with a letter or digit, so ``.songs`` can never be a show. Libraries in the
+earlier web layout (``shows/<name>/`` and ``songs/`` inside the library) are still read: their
+shows are listed and opened, their songs offered; everything new is written in the layout above.
 
 Names that come from a browser never reach the file system unchecked: show names must match
 :data:`SHOW_NAME`, song ids must match :data:`SONG_ID`, and every resolved path is checked to lie
@@ -18,7 +24,8 @@ import json
 import re
 import shutil
 import tempfile
-from pathlib import Path
+import zipfile
+from pathlib import Path, PurePosixPath
 from typing import Any, BinaryIO
 
 from swarmgpt.errors import SwarmGPTError
@@ -70,23 +77,45 @@ def audio_type(head: bytes) -> str | None:
     return None
 
 
+def _display_name(filename: str | None, default: str) -> str:
+    """The last part of an uploaded file's name, for messages (never a path)."""
+    return Path(str(filename or default).replace("\\", "/")).name[:120] or default
+
+
 class Library:
-    """Shows and uploaded songs under one folder."""
+    """Shows and uploaded songs under one folder (see the module docstring for the layout)."""
 
     def __init__(self, root: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLOAD_BYTES):
         self.root = Path(root).resolve()
-        self.shows = self.root / "shows"
-        self.songs = self.root / "songs"
+        if (self.root / "show.json").is_file():
+            raise RequestError(f"library {Path(root).name!r}: is a show folder, not a library; "
+                               "give the folder that holds it")
+        self.songs = self.root / ".songs"
         self.max_upload_bytes = int(max_upload_bytes)
-        self.shows.mkdir(parents=True, exist_ok=True)
         self.songs.mkdir(parents=True, exist_ok=True)
+
+    @property
+    def _legacy_shows(self) -> Path:
+        return self.root / "shows"
+
+    @property
+    def _song_folders(self) -> tuple[Path, ...]:
+        return (self.songs, self.root / "songs")
 
     # --- shows ---------------------------------------------------------------------------
 
+    def _located(self, name: str) -> Path:
+        """Where show ``name`` lives: directly in the library, else in the earlier layout."""
+        for parent in (self.root, self._legacy_shows):
+            folder = (parent / name).resolve()
+            if folder.parent != parent:
+                raise RequestError(f"show name {name!r}: not a name inside the library")
+            if (folder / "show.json").is_file():
+                return folder
+        return (self.root / name).resolve()
+
     def show_folder(self, name: str, must_exist: bool = True) -> Path:
-        folder = (self.shows / check_show_name(name)).resolve()
-        if folder.parent != self.shows:
-            raise RequestError(f"show name {name!r}: not a name inside the library")
+        folder = self._located(check_show_name(name))
         if must_exist and not (folder / "show.json").is_file():
             raise NotFoundError(f"show {name!r}: no such show in the library")
         if not must_exist and folder.exists():
@@ -94,8 +123,12 @@ class Library:
         return folder
 
     def show_names(self) -> list[str]:
-        return sorted(p.name for p in self.shows.iterdir()
-                      if (p / "show.json").is_file() and SHOW_NAME.fullmatch(p.name))
+        names = set()
+        for parent in (self.root, self._legacy_shows):
+            if parent.is_dir():
+                names.update(p.name for p in parent.iterdir()
+                             if SHOW_NAME.fullmatch(p.name) and (p / "show.json").is_file())
+        return sorted(names)
 
     def rename(self, name: str, new_name: str) -> Path:
         source = self.show_folder(name)
@@ -106,24 +139,100 @@ class Library:
     def delete(self, name: str) -> None:
         shutil.rmtree(self.show_folder(name))
 
+    def import_zip(self, stream: BinaryIO, filename: str, name: str | None,
+                   max_bytes: int) -> str:
+        """Add a show folder sent as a ZIP (as ``download/show.zip`` gives it) to the library.
+
+        The archive is unpacked into a hidden folder of the library, checked to load as a show,
+        and only then renamed into place: a bad archive leaves nothing behind.
+
+        Args:
+            stream: the ZIP's bytes.
+            filename: the uploader's file name, for messages.
+            name: the show's name in the library; None takes the archive's top folder name.
+            max_bytes: largest archive, and largest unpacked size, accepted.
+
+        Returns:
+            the name the show got.
+        """
+        from swarmgpt.errors import ShowError
+        from swarmgpt.show import load_show
+
+        display = _display_name(filename, "upload.zip")
+        with tempfile.TemporaryDirectory(dir=self.root, prefix=".import-") as scratch:
+            archive_path = Path(scratch) / "archive.zip"
+            with archive_path.open("wb") as out:
+                size = 0
+                while block := stream.read(_READ_BLOCK):
+                    size += len(block)
+                    if size > max_bytes:
+                        raise TooLargeError(f"import {display!r}: larger than the limit of "
+                                            f"{max_bytes / 1e6:.1f} MB")
+                    out.write(block)
+            try:
+                archive = zipfile.ZipFile(archive_path)
+            except zipfile.BadZipFile:
+                raise RequestError(f"import {display!r}: not a ZIP archive") from None
+            with archive:
+                members = [m for m in archive.infolist() if not m.is_dir()]
+                manifests = [m.filename for m in members if PurePosixPath(m.filename).name == "show.json"]
+                if len(manifests) != 1:
+                    raise RequestError(f"import {display!r}: holds {len(manifests)} show.json "
+                                       "files; send one show folder as a ZIP")
+                top = PurePosixPath(manifests[0]).parent
+                if sum(m.file_size for m in members) > max_bytes:
+                    raise TooLargeError(f"import {display!r}: unpacks to more than "
+                                        f"{max_bytes / 1e6:.1f} MB")
+                unpacked = Path(scratch) / "show"
+                for member in members:
+                    inner = PurePosixPath(member.filename)
+                    if inner.is_absolute() or ".." in inner.parts or "\\" in member.filename:
+                        raise RequestError(f"import {display!r}: entry {member.filename!r} "
+                                           "points outside the show folder")
+                    if top.parts and inner.parts[:len(top.parts)] != top.parts:
+                        continue  # beside the show folder: not part of it
+                    target = unpacked.joinpath(*inner.parts[len(top.parts):])
+                    target.parent.mkdir(parents=True, exist_ok=True)
+                    with archive.open(member) as source, target.open("wb") as sink:
+                        shutil.copyfileobj(source, sink)
+            try:
+                load_show(unpacked)
+            except ShowError as exc:
+                problem = str(exc).replace(str(unpacked) + "/", "").replace(str(unpacked), "the folder")
+                raise RequestError(f"import {display!r}: not a complete show folder ({problem})") from None
+            chosen = name if name else (top.name if top.parts else Path(display).stem)
+            target = self.show_folder(chosen, must_exist=False)
+            unpacked.rename(target)
+        return chosen
+
     # --- songs ---------------------------------------------------------------------------
 
     def song_path(self, song_id: str) -> Path:
         if not isinstance(song_id, str) or not SONG_ID.fullmatch(song_id):
             raise RequestError(f"song {song_id!r}: not a song id from this server")
-        path = self.songs / song_id
-        if not path.is_file():
-            raise NotFoundError(f"song {song_id!r}: no such uploaded song")
-        return path
+        for folder in self._song_folders:
+            if (folder / song_id).is_file():
+                return folder / song_id
+        raise NotFoundError(f"song {song_id!r}: no such uploaded song")
+
+    def song_name(self, song_id: str) -> str:
+        """The name the uploader gave the song (what messages about it should say)."""
+        label = self.song_path(song_id).with_name(f"{song_id}.json")
+        try:
+            return str(json.loads(label.read_text())["name"])
+        except (OSError, ValueError, KeyError, TypeError):
+            return song_id
 
     def uploaded_songs(self) -> list[dict[str, Any]]:
-        out = []
-        for path in sorted(self.songs.iterdir()):
-            if SONG_ID.fullmatch(path.name):
-                label = self.songs / f"{path.name}.json"
-                name = json.loads(label.read_text())["name"] if label.is_file() else path.name
-                out.append({"id": path.name, "name": name, "bytes": path.stat().st_size})
-        return out
+        found: dict[str, dict[str, Any]] = {}
+        for folder in self._song_folders:
+            if not folder.is_dir():
+                continue
+            for path in sorted(folder.iterdir()):
+                if SONG_ID.fullmatch(path.name) and path.name not in found:
+                    found[path.name] = {"id": path.name, "name": self.song_name(path.name),
+                                        "bytes": path.stat().st_size}
+        return [found[key] for key in sorted(found)]
 
     def save_upload(self, stream: BinaryIO, filename: str) -> dict[str, Any]:
         """Store an uploaded song under its content hash, after checking size and type.
@@ -131,7 +240,7 @@ class Library:
         The upload is read in blocks and refused as soon as it passes the size limit; its type
         is read from its first bytes, and must match the file name's extension.
         """
-        display = Path(str(filename or "upload").replace("\\", "/")).name[:120] or "upload"
+        display = _display_name(filename, "upload")
         extension = Path(display).suffix.lower()
         if extension not in AUDIO_TYPES:
             raise RequestError(f"upload {display!r}: not an audio file; send one of "

@@ -1,11 +1,13 @@
-// The page: forms and panels over the swarmgpt API; the audio element's clock drives the scene.
+// The page: forms and panels over the swarmgpt API. The audio element's clock drives the scene
+// during the song; before it (take-off) and after it (landing) the page runs its own clock.
 import { ShowViewer } from './viewer.js';
 import { drawTimeline, drawDistance } from './plots.js';
+import { decodePreview } from './preview.js';
 
 const $ = (id) => document.getElementById(id);
 const audio = $('audio');
 const viewer = new ShowViewer($('scene'));
-const state = { show: null, payload: null, job: null };
+const state = { show: null, payload: null, job: null, readyMs: null };
 
 // --- errors: every failure is one readable line in the page -------------------------------
 function showError(message) {
@@ -157,6 +159,7 @@ async function loadShowPanels(name) {
   state.show = show;
   $('show-title').textContent = `${show.name} · version ${show.current_version} · ${show.n_drones} drones · ${show.song}`;
   $('conversation').replaceChildren(...show.conversation.map(messageItem));
+  $('briefs').replaceChildren(...show.versions.filter((v) => v.brief).map(briefTable));
   $('versions').replaceChildren(...show.versions.map((v) => {
     const open = el('button', { textContent: 'open', disabled: v.version === show.current_version });
     open.onclick = guarded(async () => {
@@ -165,7 +168,10 @@ async function loadShowPanels(name) {
     });
     return el('li', { className: v.version === show.current_version ? 'current' : '', dataset: { version: v.version } },
       el('span', { textContent: `v${v.version}` }),
-      el('span', { className: v.safe ? 'safe' : 'unsafe', textContent: v.safe ? '✔' : '✘' }),
+      el('span', { className: v.safe ? 'safe' : 'unsafe', textContent: v.safe ? '✔' : '✘',
+                   title: v.safe ? 'safe to fly' : 'not safe to fly' }),
+      el('span', { className: v.on_beat === false ? 'unsafe' : 'safe', textContent: v.on_beat === false ? '♪✘' : '♪✔',
+                   title: v.on_beat === false ? 'a beat waypoint missed' : 'on the beat' }),
       el('span', { className: 'note', textContent: v.note, title: v.note }), open);
   }));
   showCertificate(show.certificate, show.filter_hints);
@@ -200,6 +206,23 @@ $('export-form').onsubmit = guarded(async (e) => {
   if (end.type === 'done') await loadDownloads(name);
 });
 
+// "asked -> got" of one version: what the request asked of each target, what the version got.
+function briefTable(version) {
+  const brief = version.brief;
+  const text = (value) => (value === null || value === undefined ? '' : typeof value === 'string' ? value : JSON.stringify(value));
+  const rows = (brief.targets ?? []).map((target) => el('tr', { className: target.ok ? 'ok' : 'not-ok' },
+    el('td', { textContent: text(target.name) }), el('td', { textContent: text(target.scope) }),
+    el('td', { textContent: text(target.asked) }), el('td', { textContent: text(target.got) }),
+    el('td', { className: target.ok ? 'safe' : 'unsafe', textContent: target.ok ? '✔' : '✘' })));
+  const head = el('tr', {}, ...['target', 'scope', 'asked', 'got', ''].map((h) => el('th', { textContent: h })));
+  const parts = [el('div', { className: 'brief-request', textContent: `v${version.version}: ${text(brief.request)}` })];
+  if (brief.reading) parts.push(el('div', { className: 'note', textContent: `read as: ${text(brief.reading)}` }));
+  if (rows.length) parts.push(el('table', {}, head, ...rows));
+  if (brief.changed) parts.push(el('div', { className: 'note', textContent: `changed: ${text(brief.changed)}` }));
+  if (brief.unchanged_parts) parts.push(el('div', { className: 'note', textContent: `kept: ${text(brief.unchanged_parts)}` }));
+  return el('div', { className: 'brief', dataset: { version: version.version } }, ...parts);
+}
+
 // One chat message; long ones (the song table, the model's JSON) fold open on click.
 const FOLD_CHARS = 280;
 function messageItem(message) {
@@ -233,17 +256,53 @@ function showCertificate(c, hints = []) {
   $('certificate').replaceChildren(table, ...violations, ...notes);
 }
 
+// Decoded previews by their ETag: a version is fetched once (the browser revalidates it), and
+// decoded once while the page stays open.
+const previews = new Map();
+async function fetchPreview(name) {
+  const response = await fetch(`/api/shows/${encode(name)}/preview`);
+  if (!response.ok) {
+    const text = await response.text();
+    let detail = text;
+    try { detail = JSON.parse(text).detail ?? text; } catch { /* not JSON */ }
+    throw new Error(detail || response.statusText);
+  }
+  const key = response.headers.get('ETag');
+  if (key && previews.has(key)) return previews.get(key);
+  const payload = decodePreview(await response.arrayBuffer());
+  if (key) previews.set(key, payload);
+  while (previews.size > 4) previews.delete(previews.keys().next().value);
+  return payload;
+}
+
 async function openShow(name) {
   await loadShowPanels(name);
-  const payload = await api(`/api/shows/${encode(name)}/preview`);
+  const asked = performance.now();
+  const payload = await fetchPreview(name);
   state.payload = payload;
   audio.pause();
+  clock.own = false;
+  clock.parkedAt = payload.t0 < 0 ? 0 : null; // a flight shows its take-off first
   audio.src = `/api/shows/${encode(name)}/song?v=${payload.version}`;
   viewer.load(payload);
+  clock.t = payload.t0;
+  state.readyMs = performance.now() - asked;
   await loadLibrary();
 }
 
 // --- library -------------------------------------------------------------------------------
+$('import-show').onchange = guarded(async (e) => {
+  const file = e.target.files[0];
+  if (!file) return;
+  const form = new FormData();
+  form.append('file', file, file.name);
+  try {
+    const show = await api('/api/shows/import', { method: 'POST', body: form });
+    await loadLibrary();
+    await openShow(show.name);
+  } finally { e.target.value = ''; }
+});
+
 async function loadLibrary() {
   const shows = await api('/api/shows');
   $('library').replaceChildren(...shows.map((s) => {
@@ -265,28 +324,100 @@ async function loadLibrary() {
     });
     return el('li', { dataset: { show: s.name } },
       el('span', { className: 'name', textContent: `${s.name} (v${s.current_version}/${s.versions})` }),
-      el('span', { className: s.safe ? 'safe' : 'unsafe', textContent: s.safe ? '✔' : '✘' }), open, rename, remove);
+      el('span', { className: s.safe ? 'safe' : 'unsafe', textContent: s.safe ? '✔' : '✘',
+                   title: s.safe ? 'safe to fly' : 'not safe to fly' }), open, rename, remove);
   }));
 }
 
-// --- the clock: the audio element drives the scene and the plots ----------------------------
-function tick() {
-  const t = audio.currentTime || 0;
-  viewer.render(t);
-  drawTimeline($('timeline'), state.payload, t);
-  drawDistance($('distance-plot'), state.payload, t);
+// --- the clock -------------------------------------------------------------------------------
+// Flight time t, s, on the song's clock. During the song the audio element is the clock; before
+// it (take-off, t < 0) and after it (landing) the page's own clock runs (clock.own), and hands
+// over to the audio at t = 0.
+// parkedAt: where the page put the audio while the flight is outside the song (its seek is not
+// the person's).
+const clock = { t: 0, own: false, last: null, parkedAt: null };
+const songEnd = () => (Number.isFinite(audio.duration) ? audio.duration : state.payload?.song_duration ?? 0);
+
+function seek(t) {
+  if (!state.payload) return;
+  t = Math.min(Math.max(t, state.payload.t0), state.payload.t_end);
+  const playing = clock.own || !audio.paused;
+  clock.t = t;
+  if (t >= 0 && t < songEnd()) {
+    clock.own = false;
+    clock.parkedAt = null;
+    audio.currentTime = t;
+    if (playing) audio.play();
+  } else {
+    audio.pause();
+    clock.parkedAt = t < 0 ? 0 : songEnd();
+    audio.currentTime = clock.parkedAt;
+    clock.own = playing;
+  }
+}
+
+// Play the whole flight from take-off (or from where it stands, when it stands in the flight).
+function playFlight(from) {
+  if (!state.payload) return;
+  seek(from ?? state.payload.t0);
+  if (clock.t >= 0 && clock.t < songEnd()) audio.play();
+  else clock.own = true;
+}
+$('play-flight').onclick = () => playFlight();
+audio.addEventListener('play', () => { clock.own = false; clock.parkedAt = null; });
+audio.addEventListener('seeked', () => {
+  // The person moved the audio: the song's clock takes over again.
+  if (!clock.own && clock.parkedAt !== null && Math.abs(audio.currentTime - clock.parkedAt) > 1e-6) clock.parkedAt = null;
+});
+audio.addEventListener('ended', () => {
+  // The song is over; the landing continues on the page's clock.
+  if (state.payload && state.payload.t_end > songEnd()) {
+    clock.t = songEnd();
+    clock.own = true;
+    clock.parkedAt = audio.currentTime;
+  }
+});
+
+function phaseOf(t, p) {
+  if (t < 0) return 'take-off';
+  if (t > p.song_duration) return 'landing';
+  return 'song';
+}
+
+function tick(now) {
+  const p = state.payload;
+  if (clock.own && p) {
+    const before = clock.t;
+    clock.t += clock.last === null ? 0 : (now - clock.last) / 1000;
+    if (before < 0 && clock.t >= 0 && clock.t < songEnd()) { // take-off done: the song starts
+      clock.own = false;
+      audio.currentTime = clock.t;
+      audio.play();
+    } else if (clock.t >= p.t_end) { // landed: the flight stands at its end
+      clock.t = p.t_end;
+      clock.own = false;
+      clock.parkedAt = audio.currentTime;
+    }
+  } else if (clock.parkedAt === null) {
+    clock.t = audio.currentTime; // the song: the audio element is the clock
+  }
+  clock.last = now;
+  viewer.render(clock.t);
+  drawTimeline($('timeline'), p, clock.t);
+  drawDistance($('distance-plot'), p, clock.t);
+  if (p) $('clock').textContent = `${clock.t.toFixed(1)} s · ${phaseOf(clock.t, p)}`;
   requestAnimationFrame(tick);
 }
 $('timeline').onclick = (e) => {
   if (!state.payload) return;
-  const box = e.target.getBoundingClientRect();
-  audio.currentTime = ((e.clientX - box.left) / box.width) * state.payload.duration;
+  const box = e.target.getBoundingClientRect(), p = state.payload;
+  seek(p.t0 + ((e.clientX - box.left) / box.width) * (p.t_end - p.t0));
 };
 requestAnimationFrame(tick);
 
 // For tests and the curious: what the scene shows right now.
 window.swarmgpt = {
-  viewer, state,
+  viewer, state, clock, seek, playFlight,
   sceneTime: () => viewer.time,
   scenePosition: (d) => viewer.scenePosition(d),
   showPosition: (d, t) => viewer.positionAt(d, t),
