@@ -11,6 +11,7 @@ import json
 import time
 import zipfile
 
+import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
@@ -383,3 +384,179 @@ def test_serve_is_a_command_with_host_and_port():
     assert result.exit_code == 0
     for option in ("--host", "--port", "--library", "--max-upload-mb"):
         assert option in result.output
+
+
+# --- one library with the CLI ------------------------------------------------------------------
+
+def test_a_show_made_by_the_cli_in_the_library_is_listed_and_a_web_show_is_a_cli_folder(
+        client, tmp_path, library):
+    from typer.testing import CliRunner
+
+    from swarmgpt.cli import _register_commands, app
+
+    # `swarmgpt create --out shows/NAME` writes a show folder directly in the library folder
+    handmade_show(library / "from cli", n_drones=2)
+    assert [s["name"] for s in client.get("/api/shows").json()] == ["from cli"]
+    song = upload(client, tmp_path, seconds=6.0)
+    job = client.post("/api/shows", json={"name": "from web", "song": song, "drones": 2,
+                                          "choreography": ROTATE}).json()
+    assert events_of(client, job["id"])[-1]["type"] == "done", events_of(client, job["id"])[-1]
+    # ... and a show made in the browser is a folder the CLI checks by its path
+    _register_commands()
+    result = CliRunner().invoke(app, ["check", str(library / "from web"), "--json"])
+    assert result.exit_code in (0, 1, 3), result.output
+    assert json.loads(result.output)["safe"] == client.get("/api/shows/from web").json()["certificate"]["safe"]
+    assert sorted(p.name for p in library.iterdir()) == [".songs", "from cli", "from web"]
+
+
+def test_a_library_in_the_earlier_layout_is_still_read(tmp_path):
+    old = tmp_path / "old library"
+    handmade_show(old / "shows" / "kept", n_drones=2)
+    (old / "songs").mkdir()
+    song_bytes = wav_bytes(tmp_path)
+    (old / "songs" / "0123456789abcdef.wav").write_bytes(song_bytes)
+    (old / "songs" / "0123456789abcdef.wav.json").write_text(json.dumps({"name": "old song.wav"}))
+    with TestClient(create_app(old)) as client:
+        assert [s["name"] for s in client.get("/api/shows").json()] == ["kept"]
+        assert client.get("/api/shows/kept").json()["n_drones"] == 2
+        assert preview_of(client, "kept")["n_drones"] == 2
+        assert client.get("/api/songs").json()["uploaded"] == [
+            {"id": "0123456789abcdef.wav", "name": "old song.wav", "bytes": len(song_bytes)}]
+        assert client.patch("/api/shows/kept", json={"name": "moved"}).status_code == 200
+        assert client.get("/api/shows/moved").status_code == 200
+        # new shows go directly into the library; the old container is not a show name
+        assert client.post("/api/shows", json={"name": "shows", "song": "demo",
+                                               "prompt": "x"}).status_code == 409
+
+
+def test_import_a_downloaded_show_folder(client, saved, library):
+    archive = client.get("/api/shows/turn/download/show.zip").content
+    imported = client.post("/api/shows/import", files={"file": ("turn.zip", archive, "application/zip")},
+                           data={"name": "turn copy"})
+    assert imported.status_code == 200, imported.text
+    assert imported.json()["name"] == "turn copy" and imported.json()["current_version"] == 2
+    assert sorted(s["name"] for s in client.get("/api/shows").json()) == ["turn", "turn copy"]
+    np.testing.assert_array_equal(preview_of(client, "turn copy")["positions"],
+                                  preview_of(client, "turn")["positions"])
+    again = client.post("/api/shows/import", files={"file": ("turn.zip", archive, "application/zip")})
+    assert again.status_code == 409 and "'turn': already exists" in detail(again)
+    assert not any(p.name.startswith(".import-") for p in library.iterdir())
+
+
+def zip_of(entries):
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as archive:
+        for name, data in entries.items():
+            archive.writestr(name, data)
+    return buffer.getvalue()
+
+
+@pytest.mark.parametrize("entries, message", [
+    (None, "not a ZIP archive"),
+    ({"notes.txt": "hi"}, "holds 0 show.json files"),
+    ({"a/show.json": "{}", "a/../../evil.txt": "x"}, "points outside the show folder"),
+    ({"a/show.json": "{}"}, "not a complete show folder"),
+])
+def test_a_bad_import_says_what_is_wrong_with_the_file_and_leaves_nothing(client, library, entries,
+                                                                           message):
+    data = b"plain text" if entries is None else zip_of(entries)
+    response = client.post("/api/shows/import", files={"file": ("my show.zip", data, "application/zip")})
+    assert response.status_code == 400 and message in detail(response), detail(response)
+    assert detail(response).startswith("import 'my show.zip': ")
+    assert_no_server_paths(detail(response), library)
+    assert sorted(p.name for p in library.iterdir()) == [".songs"]
+
+
+# --- errors name what the person gave, never the server's files --------------------------------
+
+def assert_no_server_paths(message, library):
+    assert str(library) not in message and str(library.resolve()) not in message, message
+    assert "/tmp" not in message and "Traceback" not in message and "site-packages" not in message, message
+
+
+def test_no_failing_route_shows_a_server_path(client, saved, library, tmp_path, monkeypatch):
+    handmade_show(library / "broken", n_drones=2)
+    (library / "broken" / "show.json").write_text("{not json")
+    failing = [
+        ("get", "/api/shows/broken", {}), ("get", "/api/shows/broken/preview", {}),
+        ("get", "/api/shows/broken/song", {}), ("get", "/api/shows/broken/exports", {}),
+        ("post", "/api/shows/turn/versions/7/select", {}),
+        ("get", "/api/shows/turn/preview?version=9", {}),
+        ("get", "/api/shows/ghost", {}), ("delete", "/api/shows/ghost", {}),
+        ("patch", "/api/shows/turn", {"json": {"name": "../x"}}),
+        ("post", "/api/shows", {"json": {"name": "n", "song": "0123456789abcdef.wav", "prompt": "x"}}),
+        ("post", "/api/shows", {"json": {"name": "n", "song": "demo", "prompt": "x",
+                                         "config_toml": "[swarm]\nn_drones = -3\n"}}),
+        ("post", "/api/songs", {"files": {"file": ("x.wav", b"RIFF", "audio/wav")}}),
+        ("get", "/api/shows/turn/exports/nothing.csv", {}),
+        ("get", "/vendor/three/../../package.json", {}),
+    ]
+    for method, path, kwargs in failing:
+        response = getattr(client, method)(path, **kwargs)
+        assert response.status_code >= 400, (path, response.text)
+        assert_no_server_paths(detail(response), library)
+    assert "broken" in detail(client.get("/api/shows/broken"))
+
+    # a bug: the server's log has the traceback, the person gets the route and the kind
+    monkeypatch.setattr("swarmgpt.web.app.crowding_hints", lambda *a: 1 / 0)
+    with TestClient(create_app(library), raise_server_exceptions=False) as fresh:
+        response = fresh.get("/api/shows/turn")
+    assert response.status_code == 500
+    assert detail(response) == ("GET /api/shows/turn: internal error (ZeroDivisionError); this is "
+                                "a bug in swarmgpt, the server's log has the details")
+
+
+def test_a_failed_job_names_the_uploaded_song_and_the_choreography(client, tmp_path, library):
+    song = client.post("/api/songs", files={"file": ("my song.wav", wav_bytes(tmp_path, 4.0),
+                                                     "audio/wav")}).json()["id"]
+    broken = {"modality": "primitives", "actions": [{"primitive": "fly_to_moon", "drones": "all",
+                                                     "start_beat": 0, "end_beat": 2, "params": {}}]}
+    job = client.post("/api/shows", json={"name": "broken", "song": song, "drones": 2,
+                                          "choreography": broken}).json()
+    events = events_of(client, job["id"])
+    message = events[-1]["message"]
+    assert message.startswith("choreography: 1 problem(s): action 0: unknown primitive 'fly_to_moon'")
+    for event in events:
+        assert_no_server_paths(event.get("message", ""), library)
+    # a song that cannot be analysed is named as it was uploaded
+    from swarmgpt.web.app import public_message
+    stored = library / ".songs" / song
+    assert public_message(f"{stored}: too short", library.resolve(), {str(stored): "my song.wav"}) \
+        == "my song.wav: too short"
+    assert public_message("http://127.0.0.1:9/v1: refused; see /opt/x/y.gguf", library) \
+        == "http://127.0.0.1:9/v1: refused; see y.gguf"
+
+
+# --- API docs offline --------------------------------------------------------------------------
+
+def test_the_interactive_docs_load_everything_from_this_server(client):
+    page = client.get("/docs")
+    assert page.status_code == 200 and "swagger-ui-bundle.js" in page.text
+    assert "https://" not in page.text and "cdn" not in page.text.lower()
+    for asset in ("swagger-ui-bundle.js", "swagger-ui.css", "favicon-32x32.png"):
+        response = client.get(f"/vendor/swagger-ui/{asset}")
+        assert response.status_code == 200 and len(response.content) > 100, asset
+    assert client.get("/redoc").status_code == 404  # ReDoc would need a CDN
+
+
+# --- the preview on the wire -------------------------------------------------------------------
+
+def test_the_preview_is_compressed_cached_per_version_and_kept_out_of_downloads(client, saved, library):
+    first = client.get("/api/shows/turn/preview", headers={"Accept-Encoding": "gzip"})
+    assert first.headers["content-encoding"] == "gzip"
+    assert first.headers["content-type"] == "application/vnd.swarmgpt.preview"
+    assert int(first.headers["content-length"]) < len(first.content) / 2  # compressed on the wire
+    tag = first.headers["etag"]
+    again = client.get("/api/shows/turn/preview", headers={"If-None-Match": tag})
+    assert again.status_code == 304 and again.content == b""
+    plain = client.get("/api/shows/turn/preview", headers={"Accept-Encoding": "identity"})
+    assert "content-encoding" not in plain.headers and plain.content == first.content
+    stored = list(library.glob("turn/versions/*/.preview-*.bin.gz"))
+    assert len(stored) == 1 and tag.strip('"') in stored[0].name
+    earlier = client.get("/api/shows/turn/preview?version=1")
+    assert earlier.headers["etag"] != tag and earlier.headers["x-show-version"] == "1"
+    names = zipfile.ZipFile(io.BytesIO(client.get("/api/shows/turn/download/show.zip").content)).namelist()
+    assert not any(".preview" in n for n in names)
+    # a new version of the same show is a new preview
+    client.post("/api/shows/turn/versions/1/select")
+    assert client.get("/api/shows/turn/preview").headers["etag"] == earlier.headers["etag"]
