@@ -11,20 +11,16 @@ directory); `SWARMGPT_SCREENSHOTS=docs/screenshots` refreshes the README's pictu
 from __future__ import annotations
 
 import os
-import socket
 import tempfile
-import threading
-import time
 import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
-import uvicorn
 from playwright.sync_api import sync_playwright
 
+from live_server import LiveServer
 from swarmgpt.show import load_show
-from swarmgpt.web.app import create_app
 from test_web_preview import COLLISION, click_song, handmade_show
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -36,35 +32,6 @@ SCREENSHOTS = Path(os.environ.get("SWARMGPT_SCREENSHOTS") or
 SCREENSHOTS.mkdir(parents=True, exist_ok=True)
 
 pytestmark = pytest.mark.browser
-
-
-class LiveServer:
-    """The app under uvicorn on a free local port, in a background thread."""
-
-    def __init__(self, library: Path):
-        with socket.socket() as probe:
-            probe.bind(("127.0.0.1", 0))
-            self.port = probe.getsockname()[1]
-        config = uvicorn.Config(create_app(library), host="127.0.0.1", port=self.port,
-                                log_level="warning")
-        self.server = uvicorn.Server(config)
-        self.thread = threading.Thread(target=self.server.run, daemon=True)
-
-    @property
-    def url(self) -> str:
-        return f"http://127.0.0.1:{self.port}/"
-
-    def __enter__(self) -> "LiveServer":
-        self.thread.start()
-        deadline = time.monotonic() + 30
-        while not self.server.started:
-            assert time.monotonic() < deadline, "server did not start"
-            time.sleep(0.05)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.server.should_exit = True
-        self.thread.join(timeout=30)
 
 
 @pytest.fixture
