@@ -10,6 +10,7 @@ directory); `SWARMGPT_SCREENSHOTS=docs/screenshots` refreshes the README's pictu
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 import zipfile
@@ -124,6 +125,87 @@ def test_the_scene_follows_the_audio_clock(tmp_path, browser_page):
         page.once("dialog", lambda dialog: dialog.accept("crossing two"))
         page.locator('#library li[data-show="crossing"] button', has_text="rename").click()
         page.wait_for_selector('#library li[data-show="crossing two"]')
+    assert errors == []
+
+
+BRIEF = {"request": "higher in the chorus", "reading": "raise the chorus by 0.5 m",
+         "changed": "action 3: height 1.0 -> 1.5 m",
+         "targets": [{"name": "height", "scope": "chorus", "asked": "+0.5 m", "got": "+0.48 m", "ok": True},
+                     {"name": "speed", "scope": "all", "asked": "<= 1.0 m/s", "got": "1.3 m/s", "ok": False}],
+         "unchanged_parts": "verse, outro"}
+
+
+def test_the_whole_flight_plays_take_off_song_landing_and_the_brief_is_shown(tmp_path, browser_page):
+    page, errors = browser_page
+    library = tmp_path / "library"
+    show = handmade_show(library / "flight", n_drones=3, duration=7.5, song_duration=6.0,
+                         t_start=-2.0, versions=2)
+    manifest = json.loads((show.folder / "show.json").read_text())
+    manifest["versions"][0]["brief"] = BRIEF  # an "asked -> got" brief on version 1
+    (show.folder / "show.json").write_text(json.dumps(manifest))
+    flown = load_show(show.folder).current.trajectories
+    with LiveServer(library) as server:
+        page.goto(server.url)
+        page.wait_for_selector("body[data-ready=yes]")
+        open_show(page, "flight")
+        # Opened at take-off, before the song: the drones stand where the flight begins.
+        assert page.evaluate("swarmgpt.state.payload.t0") == -2.0
+        page.wait_for_function("swarmgpt.sceneTime() === -2")
+        np.testing.assert_allclose(scene_positions(page, 3), flown.pos[:, 0], atol=1e-3)
+        assert "take-off" in page.locator("#clock").inner_text()
+
+        # Play the whole flight: the page's clock runs the take-off while the audio waits at 0 ...
+        page.click("#play-flight")
+        page.wait_for_function("swarmgpt.sceneTime() > -1.5")
+        assert page.evaluate("[document.getElementById('audio').paused, document.getElementById('audio').currentTime]") == [True, 0]
+        # ... then the song starts at t = 0 and its clock drives the scene ...
+        page.wait_for_function("!document.getElementById('audio').paused && document.getElementById('audio').currentTime > 0.3",
+                               timeout=10_000)
+        audio_t, scene_t = page.evaluate("[document.getElementById('audio').currentTime, swarmgpt.sceneTime()]")
+        assert abs(audio_t - scene_t) < 0.1
+        # ... and after its end the landing plays on the page's clock to touchdown.
+        page.evaluate("swarmgpt.seek(5.6)")
+        page.wait_for_function("document.getElementById('audio').ended && swarmgpt.sceneTime() > 6.3", timeout=10_000)
+        assert "landing" in page.locator("#clock").inner_text()
+        page.wait_for_function(f"swarmgpt.sceneTime() === swarmgpt.state.payload.t_end", timeout=10_000)
+        np.testing.assert_allclose(scene_positions(page, 3), flown.pos[:, -1], atol=1e-3)
+
+        # Both verdicts, and the brief of version 1 next to the chat: asked -> got, ok or not.
+        assert page.locator("#certificate").inner_text().count("yes") >= 2
+        brief = page.locator('#briefs .brief[data-version="1"]')
+        assert "higher in the chorus" in brief.inner_text()
+        rows = brief.locator("tr")
+        assert rows.count() == 3
+        assert rows.nth(1).inner_text().split("\t") == ["height", "chorus", "+0.5 m", "+0.48 m", "✔"]
+        assert rows.nth(2).locator(".unsafe").inner_text() == "✘"
+        page.locator("#stage-area").screenshot(path=str(SCREENSHOTS / "web-flight.png"))
+    assert errors == []
+
+
+def test_a_thousand_drones_load_and_play(tmp_path, browser_page):
+    """Measures time to ready and the frame rate (printed, not asserted: the machine is shared)."""
+    page, errors = browser_page
+    library = tmp_path / "library"
+    show = handmade_show(library / "thousand", n_drones=1000, duration=8.0)
+    flown = show.current.trajectories
+    with LiveServer(library) as server:
+        page.goto(server.url)
+        page.wait_for_selector("body[data-ready=yes]")
+        open_show(page, "thousand")
+        ready_ms = page.evaluate("swarmgpt.state.readyMs")
+        page.evaluate("document.getElementById('audio').play()")
+        page.wait_for_timeout(500)
+        start = page.evaluate("[swarmgpt.viewer.frames, performance.now()]")
+        page.wait_for_timeout(3000)
+        end = page.evaluate("[swarmgpt.viewer.frames, performance.now()]")
+        fps = (end[0] - start[0]) / ((end[1] - start[1]) / 1000)
+        print(json.dumps({"drones": 1000, "ready_to_play_s": round(ready_ms / 1000, 3),
+                          "fps_headless_chromium": round(fps, 1), "load_average": os.getloadavg()[0]}))
+        assert end[0] > start[0]  # it plays
+        seek_paused(page, 2.0)
+        drawn = scene_positions(page, 1000)
+        np.testing.assert_allclose(drawn, flown.pos[:, 200], atol=2e-3)
+        page.locator("#scene-wrap").screenshot(path=str(SCREENSHOTS / "web-thousand.png"))
     assert errors == []
 
 

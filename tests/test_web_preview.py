@@ -43,8 +43,11 @@ def click_song(path: Path, duration: float = 6.0, bpm: float = 120.0, rate: int 
 
 
 def handmade_version(number: int, n_drones: int, duration: float, collide: bool,
-                     turn_deg: float = 90.0, t_start: float = 0.0) -> tuple[ShowVersion, object]:
-    """``t_start`` < 0: the flight begins before the song (as a take-off does)."""
+                     turn_deg: float = 90.0, t_start: float = 0.0,
+                     song_duration: float | None = None) -> tuple[ShowVersion, object]:
+    """``t_start`` < 0: the flight begins before the song (as a take-off does); a
+    ``song_duration`` shorter than ``duration``: it ends after the song (as a landing does)."""
+    song_duration = duration if song_duration is None else song_duration
     config = load_config(None, drones=n_drones)
     t = t_start + np.arange(int(round((duration - t_start) * RATE)) + 1) / RATE
     start = config.positions
@@ -61,7 +64,7 @@ def handmade_version(number: int, n_drones: int, duration: float, collide: bool,
         overlap = (t >= COLLISION[0]) & (t < COLLISION[1])
         flown[1, overlap] = flown[0, overlap]
     vel = np.gradient(designed, t, axis=1)
-    beats = np.arange(0.5, duration, 0.5)
+    beats = np.arange(0.5, song_duration, 0.5)
     waypoint_beats = np.arange(0, beats.size, 4)
     reference = Reference(rate_hz=RATE, t=t, pos=designed, vel=vel,
                           waypoint_times=beats[waypoint_beats],
@@ -82,7 +85,10 @@ def handmade_version(number: int, n_drones: int, duration: float, collide: bool,
     violations = (Violation("collision", (0, 1), COLLISION[0], COLLISION[1], 0.0, 1.0,
                             "drones 0 and 1 overlap from 4.00 s to 4.50 s (scaled distance 0.00)"),
                   ) if collide else ()
-    scaled, euclid = brute_force_minima(flown, config.theta)
+    if n_drones <= 40:
+        scaled, euclid = brute_force_minima(flown, config.theta)
+    else:  # a big swarm: the sweep, tested equal to the pair loop below
+        scaled, euclid = closest_pair_distance(flown, config.theta), closest_pair_distance(flown, np.ones(3))
     # certificate.json holds finite numbers only; a lone drone gets a large stand-in distance
     scaled, euclid = np.minimum(scaled, 1e3), np.minimum(euclid, 1e3)
     report = SafetyReport(safe=not collide, sample_rate_hz=RATE,
@@ -101,17 +107,21 @@ def handmade_version(number: int, n_drones: int, duration: float, collide: bool,
 
 
 def handmade_show(folder: Path, n_drones: int = 3, duration: float = 6.0, collide: bool = False,
-                  versions: int = 1, t_start: float = 0.0):
+                  versions: int = 1, t_start: float = 0.0, song_duration: float | None = None):
     """Save a show folder with ``versions`` hand-made versions (each turns a little further)."""
-    first, config = handmade_version(1, n_drones, duration, collide, t_start=t_start)
-    beats = np.arange(0.5, duration, 0.5)
+    song_duration = duration if song_duration is None else song_duration
+    first, config = handmade_version(1, n_drones, duration, collide, t_start=t_start,
+                                     song_duration=song_duration)
+    beats = np.arange(0.5, song_duration, 0.5)
     chords = ["C:maj" if (i // 4) % 2 == 0 else "A:min" for i in range(beats.size)]
     with tempfile.TemporaryDirectory() as scratch:  # the show keeps its own copy of the song
-        song = click_song(Path(scratch) / "song.wav", duration)
-        show = save_new_show(folder, song, analysis_from_beats(beats, chords, duration), config, first)
+        song = click_song(Path(scratch) / "song.wav", song_duration)
+        show = save_new_show(folder, song, analysis_from_beats(beats, chords, song_duration), config,
+                             first)
     for number in range(2, versions + 1):
         show = add_version(show, handmade_version(number, n_drones, duration, collide,
-                                                  turn_deg=90.0 * number, t_start=t_start)[0])
+                                                  turn_deg=90.0 * number, t_start=t_start,
+                                                  song_duration=song_duration)[0])
     return show
 
 
@@ -265,3 +275,13 @@ def test_resample_and_window_reduce():
 def test_the_container_refuses_other_bytes():
     with pytest.raises(ValueError, match="not a swarmgpt preview"):
         preview.decode(b"{}")
+
+
+def test_a_flight_that_lands_after_the_song_keeps_its_frames_to_touchdown(tmp_path):
+    show = handmade_show(tmp_path / "landing", n_drones=2, duration=7.5, song_duration=6.0)
+    payload = preview_of(show)
+    assert payload["song_duration"] == 6.0
+    assert 7.5 <= payload["t_end"] < 7.5 + 1 / 25  # the first frame at or after touchdown
+    assert payload["n_frames"] == 189
+    flown = show.current.trajectories
+    np.testing.assert_allclose(payload["positions"][-1], flown.pos[:, -1], atol=preview.POSITION_STEP_M)

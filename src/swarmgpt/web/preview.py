@@ -117,9 +117,10 @@ def window_reduce(values: np.ndarray, t: np.ndarray, rate_hz: float, n_frames: i
 def closest_pair_distance(pos: np.ndarray, scale: np.ndarray) -> np.ndarray:
     """Smallest distance over all drone pairs at every sample, ``min ‖(p_i − p_j) / scale‖``.
 
-    Exact, without visiting every pair: per sample, drones sorted along a direction; a pair
-    further apart along it than the closest pair found so far cannot be closer (|Δ along| ≤
-    ‖Δ‖), so the sweep over sorted neighbours stops early (a few neighbours each in a swarm).
+    Exact, without visiting every pair: per sample, drones sorted along a direction; the pairs
+    m places apart in that order are measured all at once, for m = 1, 2, … until even the
+    smallest gap along the direction at offset m exceeds the closest pair found (|Δ along| ≤
+    ‖Δ‖, and gaps only grow with m) — a few dozen offsets in a swarm, not N.
 
     Args:
         pos: positions, shape (N, T, 3), m.
@@ -136,18 +137,19 @@ def closest_pair_distance(pos: np.ndarray, scale: np.ndarray) -> np.ndarray:
     for start in range(0, t_count, chunk):
         q = np.swapaxes(pos[:, start:start + chunk], 0, 1) / scale  # (C, N, 3)
         along = q @ _SWEEP
-        order = np.argsort(along, axis=1, kind="stable")
+        order = np.argsort(along, axis=1)
         q = np.take_along_axis(q, order[..., None], axis=1)
         along = np.take_along_axis(along, order, axis=1)
-        best = np.full(q.shape[0], np.inf)
+        best_squared = np.full(q.shape[0], np.inf)
         for offset in range(1, n):
-            near = (along[:, offset:] - along[:, :-offset]) <= best[:, None]
-            if not near.any():
+            gap = (along[:, offset:] - along[:, :-offset]).min(axis=1)
+            live = np.flatnonzero(gap * gap <= best_squared)  # samples where offset m can still win
+            if live.size == 0:
                 break
-            sample, first = np.nonzero(near)
-            distance = np.linalg.norm(q[sample, first + offset] - q[sample, first], axis=-1)
-            np.minimum.at(best, sample, distance)
-        out[start:start + chunk] = best
+            diff = q[live, offset:] - q[live, :-offset]
+            closest = np.einsum("cni,cni->cn", diff, diff).min(axis=1)
+            best_squared[live] = np.minimum(best_squared[live], closest)
+        out[start:start + chunk] = np.sqrt(best_squared)
     return out
 
 

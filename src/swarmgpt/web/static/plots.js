@@ -17,6 +17,33 @@ function prepare(canvas) {
   return { ctx, width, height };
 }
 
+// Everything but the playhead is drawn once per preview and canvas size, into an offscreen
+// copy; each frame then copies it and adds the playhead (a big show has thousands of points).
+const backgrounds = new WeakMap();
+function withBackground(canvas, payload, draw, t, x) {
+  if (!canvas.clientWidth || !canvas.clientHeight) return; // hidden: nothing to draw
+  const key = `${canvas.clientWidth}x${canvas.clientHeight}x${window.devicePixelRatio}`;
+  let cached = backgrounds.get(canvas);
+  if (!cached || cached.payload !== payload || cached.key !== key) {
+    draw(canvas, payload);
+    const copy = document.createElement('canvas');
+    copy.width = canvas.width;
+    copy.height = canvas.height;
+    copy.getContext('2d').drawImage(canvas, 0, 0);
+    cached = { payload, key, copy };
+    backgrounds.set(canvas, cached);
+  }
+  const ctx = canvas.getContext('2d');
+  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  ctx.drawImage(cached.copy, 0, 0);
+  if (!payload) return;
+  const ratio = window.devicePixelRatio || 1;
+  ctx.setTransform(ratio, 0, 0, ratio, 0, 0);
+  ctx.fillStyle = '#4fb3ff';
+  ctx.fillRect(x(t) - 1, 0, 2, canvas.clientHeight);
+}
+
 const finite = (v) => Number.isFinite(v);
 const largest = (values) => { let top = -Infinity; for (const v of values) if (finite(v) && v > top) top = v; return top; };
 
@@ -46,6 +73,10 @@ export function flightPhases(payload) {
 }
 
 export function drawTimeline(canvas, payload, t) {
+  withBackground(canvas, payload, timelineBackground, t, payload ? xOf(payload, canvas.clientWidth) : null);
+}
+
+function timelineBackground(canvas, payload) {
   const { ctx, width, height } = prepare(canvas);
   if (!payload) return;
   const x = xOf(payload, width);
@@ -81,11 +112,13 @@ export function drawTimeline(canvas, payload, t) {
   ctx.fillText(`deviation from the design (max ${(top * 100).toFixed(0)} cm)`, x(0) + 4, 66);
   ctx.fillStyle = '#ff5a5a';
   payload.fallbacks.forEach((f) => ctx.fillRect(x(f.time), height - 4, 2, 4));
-  ctx.fillStyle = '#4fb3ff';
-  ctx.fillRect(x(t) - 1, 0, 2, height);
 }
 
 export function drawDistance(canvas, payload, t) {
+  withBackground(canvas, payload, distanceBackground, t, payload ? xOf(payload, canvas.clientWidth) : null);
+}
+
+function distanceBackground(canvas, payload) {
   const { ctx, width, height } = prepare(canvas);
   if (!payload) return;
   const values = payload.min_scaled_distance;
@@ -101,6 +134,4 @@ export function drawDistance(canvas, payload, t) {
   ctx.setLineDash([]);
   series(ctx, values, width, 0, height, top, '#3ccf7a', null);
   ctx.fillText('min scaled distance (≥ 1 safe)', 6, 12);
-  ctx.fillStyle = '#4fb3ff';
-  ctx.fillRect(xOf(payload, width)(t) - 1, 0, 2, height);
 }

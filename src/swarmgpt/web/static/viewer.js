@@ -7,12 +7,24 @@ import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 
 const TRAIL_SECONDS = 1.2;
+const BIG_SWARM = 200; // drones: above this a drone is a few pixels; draw it and its trail lighter
+const BIG_SWARM_TRAIL_SECONDS = 0.6;
 const DRONE_RADIUS = 0.07; // m, drawn size (the safety envelope is much larger)
+
+// A renderer without a GPU (SwiftShader in headless Chromium, llvmpipe): multisampling costs
+// it more than the whole scene, so it draws without.
+function softwareRenderer() {
+  const gl = document.createElement('canvas').getContext('webgl2');
+  const info = gl?.getExtension('WEBGL_debug_renderer_info');
+  const name = info ? gl.getParameter(info.UNMASKED_RENDERER_WEBGL) : '';
+  gl?.getExtension('WEBGL_lose_context')?.loseContext();
+  return /SwiftShader|llvmpipe|software/i.test(name);
+}
 
 export class ShowViewer {
   constructor(container) {
     this.container = container;
-    this.renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+    this.renderer = new THREE.WebGLRenderer({ antialias: !softwareRenderer(), preserveDrawingBuffer: true });
     this.renderer.setPixelRatio(window.devicePixelRatio);
     container.appendChild(this.renderer.domElement);
     this.scene = new THREE.Scene();
@@ -64,7 +76,8 @@ export class ShowViewer {
     group.add(grid);
 
     // Fewer facets for big swarms: at that scale a drone is a few pixels.
-    const sphere = n > 200 ? new THREE.IcosahedronGeometry(DRONE_RADIUS, 1) : new THREE.SphereGeometry(DRONE_RADIUS, 16, 12);
+    const big = n > BIG_SWARM;
+    const sphere = big ? new THREE.IcosahedronGeometry(DRONE_RADIUS, 0) : new THREE.SphereGeometry(DRONE_RADIUS, 16, 12);
     this.drones = new THREE.InstancedMesh(sphere, new THREE.MeshBasicMaterial({ color: 0xffffff }), n);
     this.drones.instanceMatrix.setUsage(THREE.DynamicDrawUsage);
     this.drones.instanceColor = new THREE.InstancedBufferAttribute(new Float32Array(n * 3), 3);
@@ -73,7 +86,7 @@ export class ShowViewer {
     group.add(this.drones);
 
     // All trails in one geometry: per drone, (L − 1) segments of two vertices each.
-    this.trailLength = Math.max(2, Math.round(TRAIL_SECONDS * payload.rate_hz));
+    this.trailLength = Math.max(2, Math.round((big ? BIG_SWARM_TRAIL_SECONDS : TRAIL_SECONDS) * payload.rate_hz));
     const vertices = n * (this.trailLength - 1) * 2;
     const trailGeometry = new THREE.BufferGeometry();
     trailGeometry.setAttribute('position', new THREE.BufferAttribute(new Float32Array(vertices * 3), 3).setUsage(THREE.DynamicDrawUsage));
