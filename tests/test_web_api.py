@@ -496,6 +496,12 @@ def test_no_failing_route_shows_a_server_path(client, saved, library, tmp_path, 
         assert response.status_code >= 400, (path, response.text)
         assert_no_server_paths(detail(response), library)
     assert "broken" in detail(client.get("/api/shows/broken"))
+    # the damaged folder is listed as such, and hides no other show
+    assert client.get("/api/shows").json() == [
+        {"name": "broken", "versions": 0, "current_version": None, "safe": None, "on_beat": None,
+         "busy": False, "unreadable": True},
+        {"name": "turn", "versions": 2, "current_version": 2, "safe": True, "on_beat": True,
+         "busy": False}]
 
     # a bug: the server's log has the traceback, the person gets the route and the kind
     monkeypatch.setattr("swarmgpt.web.app.crowding_hints", lambda *a: 1 / 0)

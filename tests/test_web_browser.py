@@ -125,6 +125,11 @@ def test_the_scene_follows_the_audio_clock(tmp_path, browser_page):
         page.once("dialog", lambda dialog: dialog.accept("crossing two"))
         page.locator('#library li[data-show="crossing"] button', has_text="rename").click()
         page.wait_for_selector('#library li[data-show="crossing two"]')
+
+        # Import the downloaded folder back: it is a show of the library again, and opens.
+        page.set_input_files("#import-show", str(saved))
+        page.wait_for_function("swarmgpt.state.show && swarmgpt.state.show.name === 'crossing'")
+        assert page.locator('#library li[data-show="crossing two"]').count() == 1
     assert errors == []
 
 

@@ -18,7 +18,12 @@ def serve(
     max_upload_mb: float = typer.Option(50.0, "--max-upload-mb", help="Largest song upload accepted, MB."),
     workers: int = typer.Option(2, "--workers", help="Jobs (create/refine) that run at the same time."),
 ) -> None:
-    """Serve the web app: pick or upload a song, design, watch, play in 3-D, refine, download."""
+    """Serve the web app: pick or upload a song, design, watch, play in 3-D, refine, download.
+
+    The library is the CLI's: `swarmgpt demo` and `swarmgpt create --out shows/NAME` shows are
+    in its list, and a show made in the browser is the folder `shows/NAME` for `swarmgpt check`,
+    `refine` and `export`. Interactive API docs at /docs (served locally, work offline).
+    """
     import uvicorn
 
     from swarmgpt.web.app import create_app

@@ -456,12 +456,19 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
     def list_shows() -> list[dict[str, Any]]:
         out = []
         for name in library.show_names():
-            manifest = json.loads((library.show_folder(name) / "show.json").read_text())
-            current = next((v for v in manifest["versions"]
-                            if v["version"] == manifest["current_version"]), {})
-            out.append({"name": name, "versions": len(manifest["versions"]),
-                        "current_version": manifest["current_version"],
-                        "safe": current.get("safe"), "on_beat": current.get("on_beat"), "busy": jobs.busy_with(name) is not None})
+            busy = jobs.busy_with(name) is not None
+            try:
+                manifest = json.loads((library.show_folder(name) / "show.json").read_text())
+                current = next((v for v in manifest["versions"]
+                                if v["version"] == manifest["current_version"]), {})
+                out.append({"name": name, "versions": len(manifest["versions"]),
+                            "current_version": manifest["current_version"],
+                            "safe": current.get("safe"), "on_beat": current.get("on_beat"),
+                            "busy": busy})
+            except (OSError, ValueError, KeyError, TypeError, AttributeError):
+                # One damaged folder must not hide the others; opening it says what is wrong.
+                out.append({"name": name, "versions": 0, "current_version": None, "safe": None,
+                            "on_beat": None, "busy": busy, "unreadable": True})
         return out
 
     @app.get("/api/shows/{name}", tags=["shows"],

@@ -47,15 +47,17 @@ async function loadSongs(select) {
     el('option', { value: s.id, textContent: s.name })));
   if (select) list.value = select;
 }
-$('song-upload').onchange = guarded(async (e) => {
-  const file = e.target.files[0];
-  if (!file) return;
+// Send the file picked in a file input as the multipart field 'file' (the input is cleared).
+async function sendFile(input, path) {
+  const file = input.files[0];
+  if (!file) return null;
   const form = new FormData();
   form.append('file', file, file.name);
-  try {
-    const song = await api('/api/songs', { method: 'POST', body: form });
-    await loadSongs(song.id);
-  } finally { e.target.value = ''; }
+  try { return await api(path, { method: 'POST', body: form }); } finally { input.value = ''; }
+}
+$('song-upload').onchange = guarded(async (e) => {
+  const song = await sendFile(e.target, '/api/songs');
+  if (song) await loadSongs(song.id);
 });
 
 async function fileText(input) {
@@ -292,15 +294,8 @@ async function openShow(name) {
 
 // --- library -------------------------------------------------------------------------------
 $('import-show').onchange = guarded(async (e) => {
-  const file = e.target.files[0];
-  if (!file) return;
-  const form = new FormData();
-  form.append('file', file, file.name);
-  try {
-    const show = await api('/api/shows/import', { method: 'POST', body: form });
-    await loadLibrary();
-    await openShow(show.name);
-  } finally { e.target.value = ''; }
+  const show = await sendFile(e.target, '/api/shows/import');
+  if (show) { await loadLibrary(); await openShow(show.name); }
 });
 
 async function loadLibrary() {
@@ -323,7 +318,8 @@ async function loadLibrary() {
       await loadLibrary();
     });
     return el('li', { dataset: { show: s.name } },
-      el('span', { className: 'name', textContent: `${s.name} (v${s.current_version}/${s.versions})` }),
+      el('span', { className: 'name', textContent: s.unreadable ? `${s.name} (unreadable: open it to see why)`
+                                                                : `${s.name} (v${s.current_version}/${s.versions})` }),
       el('span', { className: s.safe ? 'safe' : 'unsafe', textContent: s.safe ? '✔' : '✘',
                    title: s.safe ? 'safe to fly' : 'not safe to fly' }), open, rename, remove);
   }));
