@@ -187,6 +187,7 @@ def test_the_whole_flight_plays_take_off_song_landing_and_the_brief_is_shown(tmp
     assert errors == []
 
 
+@pytest.mark.slow
 def test_a_thousand_drones_load_and_play(tmp_path, browser_page):
     """Measures time to ready and the frame rate (printed, not asserted: the machine is shared)."""
     page, errors = browser_page

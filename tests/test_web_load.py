@@ -12,7 +12,6 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 
 import httpx
-import pytest
 
 from live_server import LiveServer
 from swarmgpt import pipeline
@@ -37,7 +36,6 @@ def wait_for(client, job_id, timeout=240.0):
     raise AssertionError(f"job {job_id} did not finish")
 
 
-@pytest.mark.slow
 def test_six_create_jobs_at_once_all_finish_while_the_server_answers(tmp_path):
     library = tmp_path / "library"
     with LiveServer(library, workers=2) as server, httpx.Client(base_url=server.url, timeout=60) as client:

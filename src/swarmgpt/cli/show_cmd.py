@@ -335,7 +335,8 @@ def demo(
     print_exports(exports)
     console.print(f"\n[bold]Look at:[/] {exports.folder / 'show.mp4'} (video with the song), "
                   f"{exports.folder / 'poster.png'}, {out / 'show.json'}; "
-                  f"`swarmgpt serve` to watch and refine it in the browser.")
+                  f"`swarmgpt serve{'' if out.parent == Path('shows') else f' --library {out.parent}'}` "
+                  "to watch and refine it in the browser.")
     exit_for(show.current.report)
     if exports.polynomial_report is not None:
         exit_for(exports.polynomial_report)
