@@ -130,6 +130,14 @@ def test_the_scene_follows_the_audio_clock(tmp_path, browser_page):
         page.set_input_files("#import-show", str(saved))
         page.wait_for_function("swarmgpt.state.show && swarmgpt.state.show.name === 'crossing'")
         assert page.locator('#library li[data-show="crossing two"]').count() == 1
+
+        # The API docs render from this server alone (every request the page makes is local).
+        requested = []
+        page.on("request", lambda request: requested.append(request.url))
+        page.goto(server.url + "docs")
+        page.wait_for_function("document.querySelectorAll('.opblock').length >= 20")
+        assert "/api/shows/{name}/preview" in page.locator(".swagger-ui").inner_text().replace("\u200b", "")
+        assert requested and all(url.startswith(server.url) for url in requested), requested
     assert errors == []
 
 
