@@ -566,3 +566,15 @@ def test_the_preview_is_compressed_cached_per_version_and_kept_out_of_downloads(
     # a new version of the same show is a new preview
     client.post("/api/shows/turn/versions/1/select")
     assert client.get("/api/shows/turn/preview").headers["etag"] == earlier.headers["etag"]
+
+
+def test_a_show_made_elsewhere_gets_its_preview_built_ahead_once_listed(client, saved, library):
+    stored = lambda: list(library.glob("turn/versions/*/.preview-*.bin.gz"))  # noqa: E731
+    assert stored() == []
+    client.get("/api/shows")
+    deadline = time.monotonic() + 60
+    while not stored():
+        assert time.monotonic() < deadline, "the preview was not built in the background"
+        time.sleep(0.05)
+    tag = client.get("/api/shows/turn/preview").headers["etag"].strip('"')
+    assert [p.name for p in stored()] == [f".preview-{tag}.bin.gz"]

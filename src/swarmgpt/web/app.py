@@ -22,6 +22,7 @@ import re
 import threading
 import tomllib
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, AsyncIterator, Literal
 
@@ -186,7 +187,9 @@ class PreviewCache:
     A preview is keyed by the files it is made from (their sizes and times), so a replaced,
     re-made or re-certified version is built afresh; it is kept in memory (the last few) and as
     a hidden file in the version's folder (``.preview-<key>.bin.gz``; not part of downloads),
-    so that opening a big show a second time, or after a restart, costs a file read.
+    so that opening a big show a second time, or after a restart, costs a file read. Jobs build
+    the preview of the version they make; :meth:`warm` builds those of shows made elsewhere
+    (by the CLI) in the background, one at a time, once the library is listed.
     """
 
     def __init__(self, size: int = 8):
@@ -194,6 +197,32 @@ class PreviewCache:
         self._entries: collections.OrderedDict[str, bytes] = collections.OrderedDict()
         self._lock = threading.Lock()
         self._building: dict[str, threading.Lock] = {}
+        self._queued: set[str] = set()
+        self._warming = ThreadPoolExecutor(max_workers=1, thread_name_prefix="swarmgpt-preview")
+
+    def warm(self, folder: Path) -> None:
+        """Build the current version's preview in the background unless it is there already."""
+        try:
+            vdir, key, _ = self.locate(folder, None)
+        except (SwarmGPTError, OSError, ValueError, KeyError, TypeError):
+            return  # a damaged folder: opening it says what is wrong
+        with self._lock:
+            if key in self._entries or key in self._queued or (vdir / f".preview-{key}.bin.gz").is_file():
+                return
+            self._queued.add(key)
+        self._warming.submit(self._warm, folder, key)
+
+    def _warm(self, folder: Path, key: str) -> None:
+        try:
+            self.get(folder)
+        except Exception as exc:  # changed or removed meanwhile: opening it reports that
+            log.info("preview of %s not built ahead: %s", folder, exc)
+        finally:
+            with self._lock:
+                self._queued.discard(key)
+
+    def shutdown(self) -> None:
+        self._warming.shutdown(wait=True, cancel_futures=True)
 
     @staticmethod
     def locate(folder: Path, version: int | None) -> tuple[Path, str, int]:
@@ -278,6 +307,7 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
     async def lifespan(_: FastAPI) -> AsyncIterator[None]:
         yield
         jobs.shutdown()
+        previews.shutdown()
 
     app = FastAPI(title="swarmgpt", version=__version__, lifespan=lifespan, docs_url=None,
                   redoc_url=None,
@@ -465,6 +495,8 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
                             "current_version": manifest["current_version"],
                             "safe": current.get("safe"), "on_beat": current.get("on_beat"),
                             "busy": busy})
+                if not busy:  # a job builds its own version's preview
+                    previews.warm(library.show_folder(name))
             except (OSError, ValueError, KeyError, TypeError, AttributeError):
                 # One damaged folder must not hide the others; opening it says what is wrong.
                 out.append({"name": name, "versions": 0, "current_version": None, "safe": None,
