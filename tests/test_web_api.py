@@ -11,11 +11,13 @@ import json
 import time
 import zipfile
 
+import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
 from ground_shows import save_ground_show
 from swarmgpt.show import load_show
+from swarmgpt.web import preview
 from swarmgpt.web.app import create_app
 from test_web_preview import click_song, handmade_show
 
@@ -38,12 +40,19 @@ def client(library):
 @pytest.fixture
 def saved(library, client):
     """A two-version show named 'turn' in the client's library."""
-    handmade_show(library / "shows" / "turn", n_drones=3, versions=2)
+    handmade_show(library / "turn", n_drones=3, versions=2)
     return "turn"
 
 
 def detail(response):
     return response.json()["detail"]
+
+
+def preview_of(client, name, version=None):
+    """The decoded preview (the test client undoes the gzip of the wire)."""
+    response = client.get(f"/api/shows/{name}/preview" + (f"?version={version}" if version else ""))
+    assert response.status_code == 200, response.text
+    return preview.decode(response.content)
 
 
 def wav_bytes(tmp_path, seconds=1.0):
@@ -68,15 +77,17 @@ def test_library_lists_opens_and_previews_a_show(client, saved):
     assert show["current_version"] == 2 and show["n_drones"] == 3
     assert [v["version"] for v in show["versions"]] == [1, 2]
     assert show["certificate"]["safe"] is True and show["filter_hints"] == []
-    preview = client.get("/api/shows/turn/preview").json()
-    assert preview["format"] == "swarmgpt.preview/1" and preview["version"] == 2
-    assert client.get("/api/shows/turn/preview?version=1").json()["version"] == 1
+    assert show["certificate"]["on_beat"] is True
+    assert show["brief"] is None and [v["brief"] for v in show["versions"]] == [None, None]
+    shown = preview_of(client, "turn")
+    assert shown["format"] == "swarmgpt.preview/2" and shown["version"] == 2
+    assert preview_of(client, "turn", version=1)["version"] == 1
 
 
 def test_switching_versions(client, saved):
     chosen = client.post("/api/shows/turn/versions/1/select")
     assert chosen.status_code == 200 and chosen.json()["current_version"] == 1
-    assert client.get("/api/shows/turn/preview").json()["version"] == 1
+    assert preview_of(client, "turn")["version"] == 1
     missing = client.post("/api/shows/turn/versions/7/select")
     assert missing.status_code == 400 and "no version 7" in detail(missing)
 
@@ -84,7 +95,7 @@ def test_switching_versions(client, saved):
 def test_song_streams_with_ranges_for_seeking(client, saved, library):
     whole = client.get("/api/shows/turn/song")
     assert whole.status_code == 200 and whole.headers["content-type"] == "audio/wav"
-    assert whole.content == load_show(library / "shows" / "turn").song.read_bytes()
+    assert whole.content == load_show(library / "turn").song.read_bytes()
     part = client.get("/api/shows/turn/song", headers={"Range": "bytes=100-199"})
     assert part.status_code == 206 and part.content == whole.content[100:200]
 
@@ -96,7 +107,7 @@ def test_download_the_show_folder_as_zip(client, saved, library):
     manifest = json.loads(archive.read("turn/show.json"))
     version2 = next(e for e in manifest["versions"] if e["version"] == 2)
     assert f"turn/versions/{version2['dir']}/trajectories.npz" in archive.namelist()
-    assert archive.read(f"turn/{manifest['song']}") == load_show(library / "shows" / "turn").song.read_bytes()
+    assert archive.read(f"turn/{manifest['song']}") == load_show(library / "turn").song.read_bytes()
 
 
 def test_rename_and_delete(client, saved, library):
@@ -105,7 +116,7 @@ def test_rename_and_delete(client, saved, library):
     assert client.get("/api/shows/spin 2/preview").status_code == 200
     assert client.delete("/api/shows/spin 2").json() == {"deleted": "spin 2"}
     assert client.get("/api/shows").json() == []
-    assert not (library / "shows" / "spin 2").exists()
+    assert not (library / "spin 2").exists()
 
 
 def test_unknown_show_is_a_404_with_a_message(client):
@@ -122,8 +133,7 @@ def test_path_traversal_in_names_is_refused(client, saved, library, name):
     assert renamed.status_code == 400 and "show name" in detail(renamed)
     created = client.post("/api/shows", json={"name": name, "song": "demo", "prompt": "x"})
     assert created.status_code == 400 and "show name" in detail(created)
-    assert sorted(p.name for p in library.iterdir()) == ["shows", "songs"]
-    assert [p.name for p in (library / "shows").iterdir()] == ["turn"]
+    assert sorted(p.name for p in library.iterdir()) == [".songs", "turn"]
 
 
 def test_traversal_through_the_url_never_reaches_the_file_system(client, saved):
@@ -150,7 +160,7 @@ def test_upload_a_song_and_find_it_listed(client, tmp_path, library):
     song = response.json()
     assert song["name"] == "my song.wav" and song["bytes"] == len(data)
     assert song["id"].endswith(".wav") and "/" not in song["id"]
-    assert (library / "songs" / song["id"]).read_bytes() == data
+    assert (library / ".songs" / song["id"]).read_bytes() == data
     assert client.get("/api/songs").json()["uploaded"] == [song]
     assert not (tmp_path / "my song.wav").exists()
 
@@ -160,7 +170,7 @@ def test_oversized_upload_is_refused(client, tmp_path, library):
     response = client.post("/api/songs", files={"file": ("big.wav", data, "audio/wav")})
     assert response.status_code == 413
     assert "larger than the limit of 0.4 MB" in detail(response)
-    assert list((library / "songs").iterdir()) == []
+    assert list((library / ".songs").iterdir()) == []
 
 
 def test_oversized_upload_without_a_length_is_cut_off_while_reading(library, tmp_path):
@@ -169,7 +179,7 @@ def test_oversized_upload_without_a_length_is_cut_off_while_reading(library, tmp
     songs = Library(library, max_upload_bytes=10_000)
     with pytest.raises(TooLargeError, match="larger than the limit"):
         songs.save_upload(io.BytesIO(wav_bytes(tmp_path)), "clicks.wav")
-    assert list((library / "songs").iterdir()) == []
+    assert list((library / ".songs").iterdir()) == []
 
 
 @pytest.mark.parametrize("filename, content, message", [
@@ -180,7 +190,7 @@ def test_oversized_upload_without_a_length_is_cut_off_while_reading(library, tmp
 def test_non_audio_upload_is_refused(client, library, filename, content, message):
     response = client.post("/api/songs", files={"file": (filename, content, "audio/wav")})
     assert response.status_code == 400 and message in detail(response)
-    assert list((library / "songs").iterdir()) == []
+    assert list((library / ".songs").iterdir()) == []
 
 
 def test_upload_without_a_file_field(client):
@@ -256,12 +266,14 @@ def test_create_from_a_choreography_streams_every_stage(client, tmp_path, librar
     assert events[-1]["type"] == "done", events[-1]
     stages = [e["stage"] for e in events if e["type"] == "progress"]
     assert [s for i, s in enumerate(stages) if s not in stages[:i]] == [
-        "analyse", "render", "filter", "certify", "save"]
+        "analyse", "render", "filter", "certify", "save", "preview"]
     assert [e["seq"] for e in events] == list(range(1, len(events) + 1))
     result = events[-1]["result"]
     assert result["show"] == "clicks" and result["version"] == 1
-    preview = client.get("/api/shows/clicks/preview").json()
-    assert preview["n_drones"] == 3 and preview["certificate"]["safe"] == result["safe"]
+    shown = preview_of(client, "clicks")
+    assert shown["n_drones"] == 3 and shown["certificate"]["safe"] == result["safe"]
+    stages = [e["stage"] for e in events if e["type"] == "progress"]
+    assert stages[-1] == "preview"  # built by the job, so the page opens it at once
     assert client.get(f"/api/jobs/{started.json()['id']}").json()["state"] == "done"
 
 
@@ -272,7 +284,7 @@ def test_a_job_can_be_cancelled(client, tmp_path, library):
     assert client.post(f"/api/jobs/{job['id']}/cancel").status_code == 200
     events = events_of(client, job["id"])
     assert events[-1]["type"] == "cancelled"
-    assert not (library / "shows" / "stopped").exists()
+    assert not (library / "stopped").exists()
     # the name is free again, and the server still serves
     again = client.post("/api/shows", json={"name": "stopped", "song": song, "drones": 3,
                                             "choreography": ROTATE})
@@ -310,7 +322,7 @@ def test_a_dead_model_endpoint_fails_the_job_with_a_clear_message(client, tmp_pa
 
 
 def test_rename_onto_an_existing_show_is_a_conflict(client, saved, library):
-    handmade_show(library / "shows" / "other", n_drones=2)
+    handmade_show(library / "other", n_drones=2)
     response = client.patch("/api/shows/turn", json={"name": "other"})
     assert response.status_code == 409 and "already exists" in detail(response)
     assert sorted(s["name"] for s in client.get("/api/shows").json()) == ["other", "turn"]
@@ -388,3 +400,197 @@ def test_serve_is_a_command_with_host_and_port():
     assert result.exit_code == 0
     for option in ("--host", "--port", "--library", "--max-upload-mb"):
         assert option in result.output
+
+
+# --- one library with the CLI ------------------------------------------------------------------
+
+def test_a_show_made_by_the_cli_in_the_library_is_listed_and_a_web_show_is_a_cli_folder(
+        client, tmp_path, library):
+    from typer.testing import CliRunner
+
+    from swarmgpt.cli import _register_commands, app
+
+    # `swarmgpt create --out shows/NAME` writes a show folder directly in the library folder
+    handmade_show(library / "from cli", n_drones=2)
+    assert [s["name"] for s in client.get("/api/shows").json()] == ["from cli"]
+    song = upload(client, tmp_path, seconds=6.0)
+    job = client.post("/api/shows", json={"name": "from web", "song": song, "drones": 2,
+                                          "choreography": ROTATE}).json()
+    assert events_of(client, job["id"])[-1]["type"] == "done", events_of(client, job["id"])[-1]
+    # ... and a show made in the browser is a folder the CLI checks by its path
+    _register_commands()
+    result = CliRunner().invoke(app, ["check", str(library / "from web"), "--json"])
+    assert result.exit_code in (0, 1, 3), result.output
+    assert json.loads(result.output)["safe"] == client.get("/api/shows/from web").json()["certificate"]["safe"]
+    assert sorted(p.name for p in library.iterdir()) == [".songs", "from cli", "from web"]
+
+
+def test_a_library_in_the_earlier_layout_is_still_read(tmp_path):
+    old = tmp_path / "old library"
+    handmade_show(old / "shows" / "kept", n_drones=2)
+    (old / "songs").mkdir()
+    song_bytes = wav_bytes(tmp_path)
+    (old / "songs" / "0123456789abcdef.wav").write_bytes(song_bytes)
+    (old / "songs" / "0123456789abcdef.wav.json").write_text(json.dumps({"name": "old song.wav"}))
+    with TestClient(create_app(old)) as client:
+        assert [s["name"] for s in client.get("/api/shows").json()] == ["kept"]
+        assert client.get("/api/shows/kept").json()["n_drones"] == 2
+        assert preview_of(client, "kept")["n_drones"] == 2
+        assert client.get("/api/songs").json()["uploaded"] == [
+            {"id": "0123456789abcdef.wav", "name": "old song.wav", "bytes": len(song_bytes)}]
+        assert client.patch("/api/shows/kept", json={"name": "moved"}).status_code == 200
+        assert client.get("/api/shows/moved").status_code == 200
+        # new shows go directly into the library; the old container is not a show name
+        assert client.post("/api/shows", json={"name": "shows", "song": "demo",
+                                               "prompt": "x"}).status_code == 409
+
+
+def test_import_a_downloaded_show_folder(client, saved, library):
+    archive = client.get("/api/shows/turn/download/show.zip").content
+    imported = client.post("/api/shows/import", files={"file": ("turn.zip", archive, "application/zip")},
+                           data={"name": "turn copy"})
+    assert imported.status_code == 200, imported.text
+    assert imported.json()["name"] == "turn copy" and imported.json()["current_version"] == 2
+    assert sorted(s["name"] for s in client.get("/api/shows").json()) == ["turn", "turn copy"]
+    np.testing.assert_array_equal(preview_of(client, "turn copy")["positions"],
+                                  preview_of(client, "turn")["positions"])
+    again = client.post("/api/shows/import", files={"file": ("turn.zip", archive, "application/zip")})
+    assert again.status_code == 409 and "'turn': already exists" in detail(again)
+    assert not any(p.name.startswith(".import-") for p in library.iterdir())
+
+
+def zip_of(entries):
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as archive:
+        for name, data in entries.items():
+            archive.writestr(name, data)
+    return buffer.getvalue()
+
+
+@pytest.mark.parametrize("entries, message", [
+    (None, "not a ZIP archive"),
+    ({"notes.txt": "hi"}, "holds 0 show.json files"),
+    ({"a/show.json": "{}", "a/../../evil.txt": "x"}, "points outside the show folder"),
+    ({"a/show.json": "{}"}, "not a complete show folder"),
+])
+def test_a_bad_import_says_what_is_wrong_with_the_file_and_leaves_nothing(client, library, entries,
+                                                                           message):
+    data = b"plain text" if entries is None else zip_of(entries)
+    response = client.post("/api/shows/import", files={"file": ("my show.zip", data, "application/zip")})
+    assert response.status_code == 400 and message in detail(response), detail(response)
+    assert detail(response).startswith("import 'my show.zip': ")
+    assert_no_server_paths(detail(response), library)
+    assert sorted(p.name for p in library.iterdir()) == [".songs"]
+
+
+# --- errors name what the person gave, never the server's files --------------------------------
+
+def assert_no_server_paths(message, library):
+    assert str(library) not in message and str(library.resolve()) not in message, message
+    assert "/tmp" not in message and "Traceback" not in message and "site-packages" not in message, message
+
+
+def test_no_failing_route_shows_a_server_path(client, saved, library, tmp_path, monkeypatch):
+    handmade_show(library / "broken", n_drones=2)
+    (library / "broken" / "show.json").write_text("{not json")
+    failing = [
+        ("get", "/api/shows/broken", {}), ("get", "/api/shows/broken/preview", {}),
+        ("get", "/api/shows/broken/song", {}), ("get", "/api/shows/broken/exports", {}),
+        ("post", "/api/shows/turn/versions/7/select", {}),
+        ("get", "/api/shows/turn/preview?version=9", {}),
+        ("get", "/api/shows/ghost", {}), ("delete", "/api/shows/ghost", {}),
+        ("patch", "/api/shows/turn", {"json": {"name": "../x"}}),
+        ("post", "/api/shows", {"json": {"name": "n", "song": "0123456789abcdef.wav", "prompt": "x"}}),
+        ("post", "/api/shows", {"json": {"name": "n", "song": "demo", "prompt": "x",
+                                         "config_toml": "[swarm]\nn_drones = -3\n"}}),
+        ("post", "/api/songs", {"files": {"file": ("x.wav", b"RIFF", "audio/wav")}}),
+        ("get", "/api/shows/turn/exports/nothing.csv", {}),
+        ("get", "/vendor/three/../../package.json", {}),
+    ]
+    for method, path, kwargs in failing:
+        response = getattr(client, method)(path, **kwargs)
+        assert response.status_code >= 400, (path, response.text)
+        assert_no_server_paths(detail(response), library)
+    assert "broken" in detail(client.get("/api/shows/broken"))
+    # the damaged folder is listed as such, and hides no other show
+    assert client.get("/api/shows").json() == [
+        {"name": "broken", "versions": 0, "current_version": None, "safe": None, "on_beat": None,
+         "busy": False, "unreadable": True},
+        {"name": "turn", "versions": 2, "current_version": 2, "safe": True, "on_beat": True,
+         "busy": False}]
+
+    # a bug: the server's log has the traceback, the person gets the route and the kind
+    monkeypatch.setattr("swarmgpt.web.app.crowding_hints", lambda *a: 1 / 0)
+    with TestClient(create_app(library), raise_server_exceptions=False) as fresh:
+        response = fresh.get("/api/shows/turn")
+    assert response.status_code == 500
+    assert detail(response) == ("GET /api/shows/turn: internal error (ZeroDivisionError); this is "
+                                "a bug in swarmgpt, the server's log has the details")
+
+
+def test_a_failed_job_names_the_uploaded_song_and_the_choreography(client, tmp_path, library):
+    song = client.post("/api/songs", files={"file": ("my song.wav", wav_bytes(tmp_path, 4.0),
+                                                     "audio/wav")}).json()["id"]
+    broken = {"modality": "primitives", "actions": [{"primitive": "fly_to_moon", "drones": "all",
+                                                     "start_beat": 0, "end_beat": 2, "params": {}}]}
+    job = client.post("/api/shows", json={"name": "broken", "song": song, "drones": 2,
+                                          "choreography": broken}).json()
+    events = events_of(client, job["id"])
+    message = events[-1]["message"]
+    assert message.startswith("choreography: 1 problem(s): action 0: unknown primitive 'fly_to_moon'")
+    for event in events:
+        assert_no_server_paths(event.get("message", ""), library)
+    # a song that cannot be analysed is named as it was uploaded
+    from swarmgpt.web.app import public_message
+    stored = library / ".songs" / song
+    assert public_message(f"{stored}: too short", library.resolve(), {str(stored): "my song.wav"}) \
+        == "my song.wav: too short"
+    assert public_message("http://127.0.0.1:9/v1: refused; see /opt/x/y.gguf", library) \
+        == "http://127.0.0.1:9/v1: refused; see y.gguf"
+
+
+# --- API docs offline --------------------------------------------------------------------------
+
+def test_the_interactive_docs_load_everything_from_this_server(client):
+    page = client.get("/docs")
+    assert page.status_code == 200 and "swagger-ui-bundle.js" in page.text
+    assert "https://" not in page.text and "cdn" not in page.text.lower()
+    for asset in ("swagger-ui-bundle.js", "swagger-ui.css", "favicon-32x32.png"):
+        response = client.get(f"/vendor/swagger-ui/{asset}")
+        assert response.status_code == 200 and len(response.content) > 100, asset
+    assert client.get("/redoc").status_code == 404  # ReDoc would need a CDN
+
+
+# --- the preview on the wire -------------------------------------------------------------------
+
+def test_the_preview_is_compressed_cached_per_version_and_kept_out_of_downloads(client, saved, library):
+    first = client.get("/api/shows/turn/preview", headers={"Accept-Encoding": "gzip"})
+    assert first.headers["content-encoding"] == "gzip"
+    assert first.headers["content-type"] == "application/vnd.swarmgpt.preview"
+    assert int(first.headers["content-length"]) < len(first.content) / 2  # compressed on the wire
+    tag = first.headers["etag"]
+    again = client.get("/api/shows/turn/preview", headers={"If-None-Match": tag})
+    assert again.status_code == 304 and again.content == b""
+    plain = client.get("/api/shows/turn/preview", headers={"Accept-Encoding": "identity"})
+    assert "content-encoding" not in plain.headers and plain.content == first.content
+    stored = list(library.glob("turn/versions/*/.preview-*.bin.gz"))
+    assert len(stored) == 1 and tag.strip('"') in stored[0].name
+    earlier = client.get("/api/shows/turn/preview?version=1")
+    assert earlier.headers["etag"] != tag and earlier.headers["x-show-version"] == "1"
+    names = zipfile.ZipFile(io.BytesIO(client.get("/api/shows/turn/download/show.zip").content)).namelist()
+    assert not any(".preview" in n for n in names)
+    # a new version of the same show is a new preview
+    client.post("/api/shows/turn/versions/1/select")
+    assert client.get("/api/shows/turn/preview").headers["etag"] == earlier.headers["etag"]
+
+
+def test_a_show_made_elsewhere_gets_its_preview_built_ahead_once_listed(client, saved, library):
+    stored = lambda: list(library.glob("turn/versions/*/.preview-*.bin.gz"))  # noqa: E731
+    assert stored() == []
+    client.get("/api/shows")
+    deadline = time.monotonic() + 60
+    while not stored():
+        assert time.monotonic() < deadline, "the preview was not built in the background"
+        time.sleep(0.05)
+    tag = client.get("/api/shows/turn/preview").headers["etag"].strip('"')
+    assert [p.name for p in stored()] == [f".preview-{tag}.bin.gz"]
