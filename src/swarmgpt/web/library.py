@@ -24,6 +24,7 @@ import json
 import re
 import shutil
 import tempfile
+import uuid
 import zipfile
 from pathlib import Path, PurePosixPath
 from typing import Any, BinaryIO
@@ -137,7 +138,14 @@ class Library:
         return target
 
     def delete(self, name: str) -> None:
-        shutil.rmtree(self.show_folder(name))
+        """Remove a show: first out of the library in one rename (so it is gone for every
+        request at once), then from the disk. A background preview build may still be writing
+        its temporary file into it; that file vanishing under rmtree is not an error."""
+        folder = self.show_folder(name)
+        trash = folder.with_name(f".deleted-{uuid.uuid4().hex[:8]}-{folder.name}")
+        folder.rename(trash)
+        shutil.rmtree(trash, ignore_errors=True)
+        shutil.rmtree(trash, ignore_errors=True)  # anything a writer renamed in meanwhile
 
     def import_zip(self, stream: BinaryIO, filename: str, name: str | None,
                    max_bytes: int) -> str:
