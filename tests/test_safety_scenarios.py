@@ -146,7 +146,8 @@ def test_everyone_to_one_point_is_reported_unsafe_with_every_miss_named():
     reference = scenes.transition(start, np.tile([0.0, 0.0, 1.2], (8, 1)), move_time=4.0)
     config = _config(start)
     trajectories, report = _filter_and_certify(reference, config)
-    assert not report.safe
+    # Safe to fly (kept apart, within every limit) but not on the beat: never certified.
+    assert report.safe and not report.on_beat and not report.certified
     assert not trajectories.converged.all() or trajectories.fallback.max() > 0
     # It kept them apart and says who missed the point, when, and by how much.
     _assert_only_named_beat_misses(reference, trajectories, report)

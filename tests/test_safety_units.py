@@ -13,8 +13,7 @@ from swarmgpt.safety import projections as proj
 from swarmgpt.safety.bernstein import bernstein_matrix
 from swarmgpt.safety.flown import dense_from_knots, interpolation_weights
 from swarmgpt.safety.model import A_XY, B_XY, AxisModel, condensed_positions, crazyflie_models, rollout, unit_gain
-from swarmgpt.safety.problem import (DEGREE, build_horizon, constrained_knots, family_operators,
-                                     solver_settings)
+from swarmgpt.safety.problem import DEGREE, build_horizon, family_operators, solver_settings
 from swarmgpt.safety.solver import (DroneProblem, am_iteration, initial_iterate, penalty_weights, prepare)
 
 
@@ -209,12 +208,11 @@ def test_one_am_iteration_equals_a_dense_least_squares_solve():
     it1 = am_iteration(data, problem, settings, ctx, it0)
 
     # Dense numpy: stack every weighted row and solve one least-squares problem per axis.
-    ops = family_operators(K, dt)
+    ops = family_operators(K, dt, settings.subsamples)
     T = (K - 1) * dt
     W2 = bernstein_matrix(DEGREE, np.arange(K) * dt, T, 2)
     weights = penalty_weights(settings)
     rho = settings.rho_start
-    r0, r1 = constrained_knots(K)
     gravity = np.array([0, 0, 9.81])
     theta = np.asarray(settings.theta)
     for a in range(3):
@@ -228,7 +226,7 @@ def test_one_am_iteration_equals_a_dense_least_squares_solve():
             rhs.append(np.sqrt(weight) * target)
 
         add(ops["track"] @ Pe, np.asarray(problem.track[a]) - off[1:], settings.w_track)
-        add(ops["acceleration"] @ Pe, -ops["acceleration"] @ off, settings.w_smooth)
+        add(ops["smooth"] @ Pe, -ops["smooth"] @ off, settings.w_smooth)
         add(W2 @ data_np.null, -W2 @ zeta_pin, settings.w_input)
         aux = it0.aux
         add(ops["position"] @ Pe, np.asarray(aux.box[a]) - ops["position"] @ off, rho * weights.box)
@@ -238,7 +236,7 @@ def test_one_am_iteration_equals_a_dense_least_squares_solve():
             rho * weights.thrust)
         wp_G = wp_rows[:2] @ Pe
         add(wp_G, np.asarray(problem.wp_target[a, :2]) - wp_rows[:2] @ off, rho * weights.waypoint)
-        nb = np.asarray(problem.nb_knots[0, a, r0:r1])
+        nb = ops["position"] @ np.asarray(problem.nb_knots[0, a])
         add(ops["position"] @ Pe / theta[a],
             np.asarray(aux.collision[0, a]) - (ops["position"] @ off - nb) / theta[a], rho * weights.collision)
         eta, *_ = np.linalg.lstsq(np.concatenate(rows), np.concatenate(rhs), rcond=None)

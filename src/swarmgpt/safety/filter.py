@@ -36,7 +36,7 @@ from swarmgpt.safety.types import SafetyInputError, Trajectories
 #: Dense output: at least this rate, and a whole number of samples per control step.
 MIN_DENSE_RATE_HZ = 100.0
 #: Neighbour search looks at every this-many knots of the predictions.
-NEIGHBOUR_KNOT_STRIDE = 5
+NEIGHBOUR_KNOT_STRIDE = 1
 FALLBACK_HOLD = 3
 #: Share of the soft-waypoint weight at fallback 2: a pull weak enough to give way to neighbours
 #: where the full pull (fallback 1) finds no feasible plan, strong enough to keep approaching.

@@ -117,3 +117,70 @@ def dense_from_knots(knots: np.ndarray, dt: float, samples_per_step: int) -> tup
         last = np.einsum("m,nmc->nc", segment_weights(np.ones(1), dt, derivative)[0], windows[:, -1])
         out.append(np.concatenate([values, last[:, None]], axis=1))
     return out[0], out[1], out[2]
+
+
+def sample_fractions(subsamples: int) -> np.ndarray:
+    """Where in each interval the filter constrains the flown motion: j / subsamples, j = 0 … n−1
+    (fraction 0 is the knot itself). Shape (subsamples,)."""
+    return np.arange(int(subsamples)) / int(subsamples)
+
+
+def overshoot_bound(derivative: int, dt: float, subsamples: int, speed_bound: float, accel_bound: float,
+                    span: int = 3, n_eval: int = 16) -> float:
+    """How far the flown value can leave the chord between two neighbouring constrained samples.
+
+    The filter constrains speed and acceleration of the flown quintic only at the samples
+    :func:`sample_fractions` of every interval. Between two of them (dt/subsamples apart) the
+    flown position, velocity or acceleration (``derivative`` 0, 1, 2) differs from the straight
+    line between its two sample values by at most the returned amount, for every knot sequence
+    whose samples in the ``span`` intervals on each side satisfy ‖v‖ ≤ ``speed_bound`` and
+    ‖a‖ ≤ ``accel_bound``. It is the optimum of a linear programme per evaluation point over the
+    knots (per component: ‖x‖ = max over unit u of u·x, and u·x obeys the component bounds), so
+    it is a bound, derived from the interpolation weights, not a measurement.
+
+    Args:
+        derivative: 0 position (m), 1 velocity (m/s), 2 acceleration (m/s²).
+        dt: control step, s.
+        subsamples: constrained samples per interval.
+        speed_bound: m/s. accel_bound: m/s².
+        span: intervals on each side whose samples are constrained (more only tightens it).
+        n_eval: evaluation points inside each sub-interval of one interval (every interval is
+            alike up to a shift of the knots).
+
+    Returns:
+        the bound, in the units of ``derivative``.
+    """
+    from scipy.optimize import linprog
+
+    n = int(subsamples)
+    offsets = np.arange(-span - STENCIL_HALF_WIDTH, span + STENCIL_HALF_WIDTH + 2)
+    n_knots = offsets.size
+    fractions = np.append(sample_fractions(n), 1.0)
+
+    def rows(interval: int, fraction: np.ndarray, d: int) -> np.ndarray:
+        out = np.zeros((fraction.size, n_knots))
+        first = int(np.flatnonzero(offsets == interval - STENCIL_HALF_WIDTH)[0])
+        out[:, first:first + _WINDOW.size] = segment_weights(fraction, dt, d)
+        return out
+
+    limits, bounds = [], []
+    for interval in range(-span, span + 1):
+        for d, bound in ((1, speed_bound), (2, accel_bound)):
+            w = rows(interval, fractions, d)
+            limits += [w, -w]
+            bounds += [np.full(2 * w.shape[0], bound)]
+    A_ub, b_ub = np.vstack(limits), np.concatenate(bounds)
+    pin_origin = (offsets == 0).astype(float)[None]  # positions are translation-invariant
+    worst = 0.0
+    for j in range(n):  # every sub-interval of interval 0
+        a, b = fractions[j], fractions[j + 1]
+        inside = a + (b - a) * (np.arange(n_eval) + 0.5) / n_eval
+        ends = rows(0, np.array([a, b]), derivative)
+        for s, value in zip(inside, rows(0, inside, derivative)):
+            share = (s - a) / (b - a)
+            gap = value - (1 - share) * ends[0] - share * ends[1]
+            result = linprog(-gap, A_ub=A_ub, b_ub=b_ub, A_eq=pin_origin, b_eq=[0.0], bounds=(None, None))
+            if result.status != 0:
+                raise RuntimeError(f"overshoot_bound: linear programme failed ({result.message})")
+            worst = max(worst, -float(result.fun))
+    return worst

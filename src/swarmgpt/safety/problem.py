@@ -9,23 +9,28 @@ horizon, so the predicted knot positions p_0 … p_K are affine in η:
 
     p = P_eta η + P_pin c + P_x0 x_0            (per axis)
 
-Constraint rows (box, speed, acceleration/thrust, collision) are taken at knots i = 2 … K − 1:
-p_1 depends only on x_0 and the pinned input (the trap in DESIGN §6: a start that already
-violates a limit would otherwise make every later problem infeasible), and the last knots have
-no central difference. Velocity and acceleration are the central differences that define the
-flown quintic (see :mod:`swarmgpt.safety.flown`).
+Constraint rows (box, speed, acceleration/thrust, collision) are taken on the flown quintic
+(:mod:`swarmgpt.safety.flown`) at knots i = 2 … K − 2 and, with ``subsamples`` > 1, at the
+fractions j / subsamples of intervals i = 2 … K − 3: p_1 depends only on x_0 and the pinned input
+(the trap in DESIGN §6: a start that already violates a limit would otherwise make every later
+problem infeasible), and the last knots have no central difference. Each row is exact: the same
+weights give the flown value there. Between rows the flown motion can still overshoot; the limits
+are tightened by bounds derived from the interpolation itself (:func:`solver_settings`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
 from typing import NamedTuple
 
 import numpy as np
 
 from swarmgpt.config import GRAVITY, SwarmConfig
 from swarmgpt.safety.bernstein import bernstein_matrix
-from swarmgpt.safety.flown import ACCELERATION_STENCIL, STENCIL_HALF_WIDTH, VELOCITY_STENCIL
+from swarmgpt.safety.flown import (STENCIL_HALF_WIDTH, overshoot_bound, sample_fractions,
+                                   segment_weights)
 from swarmgpt.safety.model import AxisModel, condensed_positions, crazyflie_models
 
 DEGREE = 10  # Bernstein degree of the reference per axis (11 coefficients)
@@ -37,6 +42,27 @@ def constrained_knots(horizon: int) -> tuple[int, int]:
     """First and one-past-last knot with constraint rows: every row needs the two knots on
     each side for its differences (see :mod:`swarmgpt.safety.flown`)."""
     return FIRST_CONSTRAINED_KNOT, horizon - STENCIL_HALF_WIDTH + 1
+
+
+class RowGroup(NamedTuple):
+    """Constraint rows at one fraction of the intervals r0 … r1 − 1: taps (3, 6) are the weights of
+    knots i − 2 … i + 3 in the flown position, velocity and acceleration at t_i + fraction·dt."""
+
+    fraction: float
+    r0: int
+    r1: int
+    taps: np.ndarray
+
+
+def row_groups(horizon: int, dt: float, subsamples: int) -> tuple[RowGroup, ...]:
+    """The constraint rows of a solve: knots 2 … K − 2 (fraction 0), then every other sample
+    fraction of intervals 2 … K − 3 (their six knots must lie in the horizon)."""
+    first, last = constrained_knots(horizon)
+    groups = []
+    for fraction in sample_fractions(subsamples):
+        taps = np.stack([segment_weights(np.array([fraction]), dt, d)[0] for d in range(3)])
+        groups.append(RowGroup(float(fraction), first, last if fraction == 0.0 else last - 1, taps))
+    return tuple(groups)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,6 +86,7 @@ class SolverSettings:
     thrust_min: float  # m/s², bound on ‖a + g e_z‖
     thrust_max: float  # m/s²
     neighbour_factor: float  # neighbours within this many Θ′ (scaled distance) are constrained
+    subsamples: int = 2  # constrained samples per control interval (the knot and in between)
     # Cost weights (tracking per knot, smoothness of flown acceleration and reference acceleration).
     w_track: float = 1.0
     w_smooth: float = 1e-3
@@ -84,32 +111,89 @@ class SolverSettings:
     swerve: float = 0.02
 
 
-#: How much of each limit the solver keeps in reserve for the motion between knots.
-SPEED_MARGIN = 0.05
+#: Acceleration and thrust keep this share of their range in reserve. Unlike the others this
+#: margin is not derived: :func:`swarmgpt.safety.flown.overshoot_bound` says a knot sequence that
+#: zig-zags at the sample rate could add far more, but the smoothness cost keeps the flown
+#: acceleration close to its samples (bench/suite.py reports the overshoot measured).
 ACCEL_MARGIN = 0.15
-THETA_INFLATION = 1.12  # Θ′ = 1.12 Θ: covers a pair closing at 2 v_max between two knots
-BOX_MARGIN = 0.02  # m
+#: Constrained samples per interval are raised until the derived envelope inflation is at most
+#: this (a bigger Θ′ spends the room that formations need).
+MAX_THETA_INFLATION = 1.2
+MAX_SUBSAMPLES = 4
 #: Waypoint slots per solve. The reference already passes through every waypoint, so far ones
 #: steer the plan through the tracking cost; the nearest ones are enforced.
 MAX_WAYPOINT_SLOTS = 3
+
+
+class DerivedMargins(NamedTuple):
+    """Limits tightened by what the flown quintic can add between constrained samples.
+
+    subsamples: constrained samples per interval. v_knot: speed bound at the samples, m/s.
+    box_margin: m. theta_inflation: Θ′ = theta_inflation · Θ. speed_overshoot,
+    position_overshoot: the interpolation bounds they come from (m/s, m).
+    """
+
+    subsamples: int
+    v_knot: float
+    box_margin: float
+    theta_inflation: float
+    speed_overshoot: float
+    position_overshoot: float
+
+
+@functools.lru_cache(maxsize=64)
+def derived_margins(dt: float, v_max: float, a_sample: float, theta_min: float, tol_speed: float,
+                    tol_accel: float, tol_box: float, tol_collision: float) -> DerivedMargins:
+    """Tighten speed, room and separation so that the dense flown motion keeps the true limits.
+
+    With samples h = dt / n apart (converged solves keep each sample within its tolerance):
+
+    - speed: ‖v(t)‖ ≤ max of the two sample speeds + R_v, so samples keep v_max − tol − R_v;
+    - room: each coordinate overshoots its samples by at most R_p, so the box shrinks by tol + R_p;
+    - separation of a pair, scaled by Θ (smallest axis θ_min): along the chord between two
+      samples outside radius ρ the scaled distance is ≥ √(ρ² − (c/2)²) with c ≤ h·2 v_max/θ_min
+      (both drones within v_max), and the curve leaves the chord by ≤ 2 R_p/θ_min, so
+      ρ = ι(1 − tol) with ι = √((1 + 2R_p/θ_min)² + (h v_max/θ_min)²) / (1 − tol) keeps ≥ 1.
+
+    R_v, R_p are :func:`swarmgpt.safety.flown.overshoot_bound` at the sample bounds. n is the
+    smallest number of samples (2 … MAX_SUBSAMPLES) with ι ≤ MAX_THETA_INFLATION.
+    """
+    for n in range(2, MAX_SUBSAMPLES + 1):
+        # The bound grows with the speed it is given, so one step from the top is safe.
+        speed_overshoot = overshoot_bound(1, dt, n, v_max, a_sample + tol_accel)
+        v_knot = v_max - tol_speed - speed_overshoot
+        position_overshoot = overshoot_bound(0, dt, n, v_knot + tol_speed, a_sample + tol_accel)
+        h = dt / n
+        inflation = math.hypot(1 + 2 * position_overshoot / theta_min, h * v_max / theta_min) / (1 - tol_collision)
+        if inflation <= MAX_THETA_INFLATION or n == MAX_SUBSAMPLES:
+            return DerivedMargins(n, v_knot, tol_box + position_overshoot, inflation, speed_overshoot,
+                                  position_overshoot)
+    raise AssertionError("unreachable")
 
 
 def solver_settings(config: SwarmConfig) -> SolverSettings:
     """Tightened limits and solver settings for ``config``."""
     f = config.filter
     lim = config.limits
-    theta = tuple(float(v) * THETA_INFLATION for v in config.theta)
+    dt = 1.0 / float(f.rate_hz)
+    defaults = SolverSettings
+    a_max = lim.a_max * (1 - ACCEL_MARGIN)
+    margins = derived_margins(dt, float(lim.v_max), float(a_max), float(np.min(config.theta)),
+                              defaults.tol_speed, defaults.tol_accel, defaults.tol_box,
+                              defaults.tol_collision)
+    theta = tuple(float(v) * margins.theta_inflation for v in config.theta)
     return SolverSettings(
-        horizon=int(f.horizon), dt=1.0 / float(f.rate_hz), max_iterations=int(f.max_iterations),
+        horizon=int(f.horizon), dt=dt, max_iterations=int(f.max_iterations),
         max_neighbours=int(f.max_neighbours), max_waypoints=MAX_WAYPOINT_SLOTS,
-        box_lo=tuple(float(v) + BOX_MARGIN for v in config.arena.min),
-        box_hi=tuple(float(v) - BOX_MARGIN for v in config.arena.max),
+        box_lo=tuple(float(v) + margins.box_margin for v in config.arena.min),
+        box_hi=tuple(float(v) - margins.box_margin for v in config.arena.max),
         theta=theta,  # type: ignore[arg-type]
-        v_max=lim.v_max * (1 - SPEED_MARGIN),
-        a_max=lim.a_max * (1 - ACCEL_MARGIN),
+        v_max=margins.v_knot,
+        a_max=a_max,
         thrust_min=lim.thrust_min + ACCEL_MARGIN * (GRAVITY - lim.thrust_min),
         thrust_max=lim.thrust_max - ACCEL_MARGIN * (lim.thrust_max - GRAVITY),
         neighbour_factor=float(f.neighbour_factor),
+        subsamples=margins.subsamples,
     )
 
 
@@ -144,26 +228,29 @@ class HorizonData(NamedTuple):
     models_B: np.ndarray
 
 
-def family_operators(horizon: int, dt: float) -> dict[str, np.ndarray]:
+def family_operators(horizon: int, dt: float, subsamples: int = 1) -> dict[str, np.ndarray]:
     """Explicit knot-space matrices of the constraint and cost rows, shape (rows, K + 1).
 
-    ``position``/``velocity``/``acceleration`` rows are the constrained knots
-    (:func:`constrained_knots`); ``track`` rows are knots 1 … K. The solver applies the same operators by slicing; these are for building the constant
-    matrices and for tests.
+    ``position``/``velocity``/``acceleration`` rows are the constraint rows of :func:`row_groups`
+    (knots first, then each in-between fraction); ``smooth`` rows are the flown acceleration at
+    the constrained knots (the smoothness cost); ``track`` rows are knots 1 … K. The solver
+    applies the same operators by slicing; these are for building the constant matrices and for
+    tests.
     """
-    K = horizon
-    rows = np.arange(*constrained_knots(K))
-    n_knots = K + 1
-    index = np.arange(rows.size)
-    position = np.zeros((rows.size, n_knots))
-    position[index, rows] = 1.0
-    velocity = np.zeros_like(position)
-    acceleration = np.zeros_like(position)
-    for offset, (cv, ca) in enumerate(zip(VELOCITY_STENCIL, ACCELERATION_STENCIL), start=-STENCIL_HALF_WIDTH):
-        velocity[index, rows + offset] = cv / dt
-        acceleration[index, rows + offset] = ca / dt**2
-    track = np.eye(n_knots)[1:]
-    return {"position": position, "velocity": velocity, "acceleration": acceleration, "track": track}
+    n_knots = horizon + 1
+    blocks: dict[str, list[np.ndarray]] = {"position": [], "velocity": [], "acceleration": []}
+    for group in row_groups(horizon, dt, subsamples):
+        rows = np.arange(group.r0, group.r1)
+        for name, taps in zip(blocks, group.taps):
+            block = np.zeros((rows.size, n_knots))
+            for offset, weight in enumerate(taps, start=-STENCIL_HALF_WIDTH):
+                if weight != 0.0:
+                    block[np.arange(rows.size), rows + offset] = weight
+            blocks[name].append(block)
+    ops = {name: np.concatenate(parts) for name, parts in blocks.items()}
+    ops["smooth"] = blocks["acceleration"][0]
+    ops["track"] = np.eye(n_knots)[1:]
+    return ops
 
 
 def _axis_knot_maps(model: AxisModel, inputs_of_zeta: np.ndarray, horizon: int) -> tuple[np.ndarray, np.ndarray]:
@@ -188,7 +275,7 @@ def build_horizon(settings: SolverSettings) -> HorizonData:
     _, _, vt = np.linalg.svd(pinned_rows)
     null = vt[N_PINNED:].T  # (11, 8), orthonormal, pinned_rows @ null = 0
 
-    ops = family_operators(K, dt)
+    ops = family_operators(K, dt, settings.subsamples)
     models = crazyflie_models(1.0 / dt)
     P_eta, P_pin, P_x0, hessians, S_fixed, S_pos, input_smooth = [], [], [], [], [], [], []
     for model in models:
@@ -197,12 +284,12 @@ def build_horizon(settings: SolverSettings) -> HorizonData:
         P_eta.append(Pe)
         P_pin.append(Pz @ pin_inverse)
         P_x0.append(Sx)
-        Gt, Ga = ops["track"] @ Pe, ops["acceleration"] @ Pe
+        Gt, Gs = ops["track"] @ Pe, ops["smooth"] @ Pe
         Gi = W2 @ null
-        hessian = (settings.w_track * Gt.T @ Gt + settings.w_smooth * Ga.T @ Ga
+        hessian = (settings.w_track * Gt.T @ Gt + settings.w_smooth * Gs.T @ Gs
                    + settings.w_input * Gi.T @ Gi)
         hessians.append(hessian)
-        Gp, Gv = ops["position"] @ Pe, ops["velocity"] @ Pe
+        Gp, Gv, Ga = ops["position"] @ Pe, ops["velocity"] @ Pe, ops["acceleration"] @ Pe
         # Acceleration rows appear in two families (the a_max ball and the thrust annulus).
         S_fixed.append(Gp.T @ Gp + dt**2 * Gv.T @ Gv + 2.0 * dt**4 * Ga.T @ Ga)
         S_pos.append(Gp.T @ Gp)

@@ -25,8 +25,8 @@ import jax
 import jax.numpy as jnp
 
 from swarmgpt.config import GRAVITY
-from swarmgpt.safety.flown import ACCELERATION_STENCIL, STENCIL_HALF_WIDTH, VELOCITY_STENCIL
-from swarmgpt.safety.problem import HorizonData, SolverSettings, constrained_knots
+from swarmgpt.safety.flown import STENCIL_HALF_WIDTH
+from swarmgpt.safety.problem import HorizonData, SolverSettings, row_groups
 from swarmgpt.safety.projections import (project_annulus, project_ball, project_box,
                                          project_outside_unit_ball)
 
@@ -82,48 +82,58 @@ class _Families(NamedTuple):
     collision: jax.Array  # (M, 3, R), Θ′-scaled
 
 
-def _stencil(knots, stencil, r0, r1):
-    """Σ_m stencil[m] · knots[:, i + m − 2] for rows i = r0 … r1−1."""
-    h = STENCIL_HALF_WIDTH
-    return sum(c * knots[:, r0 + m - h:r1 + m - h] for m, c in enumerate(stencil) if c != 0)
+def _groups(settings: SolverSettings, knots_only: bool):
+    groups = row_groups(settings.horizon, settings.dt, settings.subsamples)
+    return groups[:1] if knots_only else groups
 
 
-def _stencil_adjoint(out, y, stencil, r0, r1):
-    """Transpose of :func:`_stencil`: add y's contributions into knot-space ``out``."""
+def _rows(knots, derivative: int, settings: SolverSettings, knots_only: bool = False):
+    """The flown position, velocity or acceleration (``derivative`` 0, 1, 2) at every constraint
+    row (:func:`swarmgpt.safety.problem.row_groups`; only the knot rows with ``knots_only``):
+    knots (..., K+1) → (..., R)."""
     h = STENCIL_HALF_WIDTH
-    for m, c in enumerate(stencil):
-        if c != 0:
-            out = out.at[:, r0 + m - h:r1 + m - h].add(c * y)
+    parts = [sum(w * knots[..., g.r0 + m - h:g.r1 + m - h] for m, w in enumerate(g.taps[derivative]) if w != 0)
+             for g in _groups(settings, knots_only)]
+    return jnp.concatenate(parts, axis=-1)
+
+
+def _rows_adjoint(out, y, derivative: int, settings: SolverSettings, knots_only: bool = False):
+    """Transpose of :func:`_rows`: add row values y (3, R) into knot-space ``out`` (3, K+1)."""
+    h = STENCIL_HALF_WIDTH
+    start = 0
+    for g in _groups(settings, knots_only):
+        part = y[..., start:start + g.r1 - g.r0]
+        start += g.r1 - g.r0
+        for m, w in enumerate(g.taps[derivative]):
+            if w != 0:
+                out = out.at[..., g.r0 + m - h:g.r1 + m - h].add(w * part)
     return out
 
 
-def _family_values(knots, problem: DroneProblem, settings: SolverSettings) -> _Families:
-    """Evaluate every constraint family on knot positions ``knots`` (3, K+1)."""
-    r0, r1 = constrained_knots(settings.horizon)
-    pos = knots[:, r0:r1]
-    vel = _stencil(knots, VELOCITY_STENCIL, r0, r1) / settings.dt
-    acc = _stencil(knots, ACCELERATION_STENCIL, r0, r1) / settings.dt**2
+def _family_values(knots, neighbour_rows, problem: DroneProblem, settings: SolverSettings) -> _Families:
+    """Evaluate every constraint family on knot positions ``knots`` (3, K+1); ``neighbour_rows``
+    (M, 3, R) are the neighbours' flown positions at the rows."""
+    pos = _rows(knots, 0, settings)
+    acc = _rows(knots, 2, settings)
     theta = jnp.asarray(settings.theta)[:, None]
     gravity = jnp.array([0.0, 0.0, GRAVITY])[:, None]
     return _Families(
         waypoint=knots @ problem.wp_rows.T,
         box=pos,
-        speed=vel,
+        speed=_rows(knots, 1, settings),
         accel=acc,
         thrust=acc + gravity,
-        collision=(pos[None] - problem.nb_knots[:, :, r0:r1]) / theta[None],
+        collision=(pos[None] - neighbour_rows) / theta[None],
     )
 
 
 def _family_adjoint(y: _Families, problem: DroneProblem, settings: SolverSettings):
     """Transpose of :func:`_family_values`' linear part: knot-space vector (3, K+1)."""
-    dt = settings.dt
-    r0, r1 = constrained_knots(settings.horizon)
     theta = jnp.asarray(settings.theta)[:, None]
     out = y.waypoint @ problem.wp_rows
-    out = out.at[:, r0:r1].add(y.box + jnp.sum(y.collision, axis=0) / theta)
-    out = _stencil_adjoint(out, y.speed / dt, VELOCITY_STENCIL, r0, r1)
-    return _stencil_adjoint(out, (y.accel + y.thrust) / dt**2, ACCELERATION_STENCIL, r0, r1)
+    out = _rows_adjoint(out, y.box + jnp.sum(y.collision, axis=0) / theta, 0, settings)
+    out = _rows_adjoint(out, y.speed, 1, settings)
+    return _rows_adjoint(out, y.accel + y.thrust, 2, settings)
 
 
 def _project(v: _Families, problem: DroneProblem, settings: SolverSettings) -> _Families:
@@ -190,12 +200,10 @@ def penalty_matrix(data: HorizonData, problem: DroneProblem, settings: SolverSet
 
 def linear_cost(data: HorizonData, problem: DroneProblem, offset, settings: SolverSettings) -> jax.Array:
     """Gradient of the cost at η = 0, shape (3, n); ``offset`` = knot positions at η = 0 (3, K+1)."""
-    dt = settings.dt
-    r0, r1 = constrained_knots(settings.horizon)
     on_knots = jnp.zeros_like(offset)
     on_knots = on_knots.at[:, 1:].add(settings.w_track * (offset[:, 1:] - problem.track))
-    acc = _stencil(offset, ACCELERATION_STENCIL, r0, r1) / dt**2
-    on_knots = _stencil_adjoint(on_knots, settings.w_smooth * acc / dt**2, ACCELERATION_STENCIL, r0, r1)
+    acc = _rows(offset, 2, settings, knots_only=True)
+    on_knots = _rows_adjoint(on_knots, settings.w_smooth * acc, 2, settings, knots_only=True)
     return (jnp.einsum("akn,ak->an", data.P_eta, on_knots)
             + jnp.einsum("anp,ap->an", data.input_smooth, problem.pin))
 
@@ -225,6 +233,7 @@ class SolveContext(NamedTuple):
     T: jax.Array
     offset_values: _Families
     zeta_pinned: jax.Array
+    neighbour_rows: jax.Array
 
 
 def prepare(data: HorizonData, problem: DroneProblem, settings: SolverSettings) -> SolveContext:
@@ -240,11 +249,13 @@ def prepare(data: HorizonData, problem: DroneProblem, settings: SolverSettings) 
     chol_inverse = jnp.linalg.inv(jnp.linalg.cholesky(hessian))
     S = penalty_matrix(data, problem, settings)
     mu, U = jnp.linalg.eigh(chol_inverse @ S @ jnp.swapaxes(chol_inverse, 1, 2))
+    neighbour_rows = _rows(problem.nb_knots, 0, settings)
     return SolveContext(
         offset=offset, gradient0=gradient0, mu=mu,
         T=jnp.swapaxes(chol_inverse, 1, 2) @ U,
-        offset_values=_family_values(offset, problem, settings),
-        zeta_pinned=jnp.einsum("zp,ap->az", data.pin_inverse, problem.pin))
+        offset_values=_family_values(offset, neighbour_rows, problem, settings),
+        zeta_pinned=jnp.einsum("zp,ap->az", data.pin_inverse, problem.pin),
+        neighbour_rows=neighbour_rows)
 
 
 def _knots(data: HorizonData, ctx: SolveContext, eta):
@@ -259,7 +270,7 @@ def initial_iterate(data: HorizonData, problem: DroneProblem, settings: SolverSe
                     ctx: SolveContext) -> Iterate:
     """The warm start: η from the shifted previous plan, auxiliaries projected, multipliers 0."""
     eta0 = (problem.warm - ctx.zeta_pinned) @ data.null
-    values0 = _family_values(_knots(data, ctx, eta0), problem, settings)
+    values0 = _family_values(_knots(data, ctx, eta0), ctx.neighbour_rows, problem, settings)
     aux0 = _project(values0, problem, settings)
     residuals0 = _relative_residuals(values0, aux0, problem, settings)
     return Iterate(eta=eta0, aux=aux0, lam=jax.tree_util.tree_map(jnp.zeros_like, values0),
@@ -277,7 +288,7 @@ def am_iteration(data: HorizonData, problem: DroneProblem, settings: SolverSetti
                                     it.aux, ctx.offset_values, it.lam, masks, weights)
     rhs = -ctx.gradient0 + jnp.einsum("akn,ak->an", data.P_eta, _family_adjoint(target, problem, settings))
     eta = jnp.einsum("anm,am->an", ctx.T, jnp.einsum("anm,an->am", ctx.T, rhs) / (1.0 + rho * ctx.mu))
-    values = _family_values(_knots(data, ctx, eta), problem, settings)
+    values = _family_values(_knots(data, ctx, eta), ctx.neighbour_rows, problem, settings)
     shifted = jax.tree_util.tree_map(lambda v, lam, w: v + lam / (rho * w), values, it.lam, weights)
     aux = _project(shifted, problem, settings)
     lam = jax.tree_util.tree_map(lambda lam, v, h, m, w: (lam + rho * w * (v - h)) * m,
