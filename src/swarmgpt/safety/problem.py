@@ -208,6 +208,10 @@ class HorizonData(NamedTuple):
         of solver.penalty_weights).
     S_pos (3, n, n): G_posᵀG_pos (one collision constraint, before the 1/Θ′² scale).
     input_smooth (3, n, 3): w_input·(W₂N)ᵀ(W₂ C⁺) — the pinned part of the reference-smoothness gradient.
+    rows_pos, rows_vel, rows_acc (R, K+1): the flown position, velocity and acceleration at the
+        R constraint rows (:func:`family_operators`); rows_smooth (R₀, K+1): acceleration at the
+        constrained knots (the smoothness cost).
+    G_pos, G_vel, G_acc (3, R, n): the same rows as maps from η (rows_* @ P_eta per axis).
     shift (11, 11): coefficients of τ ↦ p_ref(τ + dt) (the warm start).
     pin_next (3, 11): p_ref, ṗ_ref, p̈_ref at τ = dt (the next step's pinned values).
     models_A (3, 2, 2), models_B (3, 2, 2): per-axis closed-loop model.
@@ -222,6 +226,13 @@ class HorizonData(NamedTuple):
     S_fixed: np.ndarray
     S_pos: np.ndarray
     input_smooth: np.ndarray
+    rows_pos: np.ndarray
+    rows_vel: np.ndarray
+    rows_acc: np.ndarray
+    rows_smooth: np.ndarray
+    G_pos: np.ndarray
+    G_vel: np.ndarray
+    G_acc: np.ndarray
     shift: np.ndarray
     pin_next: np.ndarray
     models_A: np.ndarray
@@ -302,6 +313,10 @@ def build_horizon(settings: SolverSettings) -> HorizonData:
     return HorizonData(
         P_eta=np.stack(P_eta), P_pin=np.stack(P_pin), P_x0=np.stack(P_x0), null=null,
         pin_inverse=pin_inverse, hessian=np.stack(hessians), S_fixed=np.stack(S_fixed),
-        S_pos=np.stack(S_pos), input_smooth=np.stack(input_smooth), shift=shift, pin_next=pin_next,
+        S_pos=np.stack(S_pos), input_smooth=np.stack(input_smooth),
+        rows_pos=ops["position"], rows_vel=ops["velocity"], rows_acc=ops["acceleration"],
+        rows_smooth=ops["smooth"], G_pos=np.stack([ops["position"] @ P for P in P_eta]),
+        G_vel=np.stack([ops["velocity"] @ P for P in P_eta]),
+        G_acc=np.stack([ops["acceleration"] @ P for P in P_eta]), shift=shift, pin_next=pin_next,
         models_A=np.stack([m.A for m in models]), models_B=np.stack([m.B for m in models]),
     )

@@ -25,8 +25,7 @@ import jax
 import jax.numpy as jnp
 
 from swarmgpt.config import GRAVITY
-from swarmgpt.safety.flown import STENCIL_HALF_WIDTH
-from swarmgpt.safety.problem import HorizonData, SolverSettings, row_groups
+from swarmgpt.safety.problem import HorizonData, SolverSettings
 from swarmgpt.safety.projections import (project_annulus, project_ball, project_box,
                                          project_outside_unit_ball)
 
@@ -82,58 +81,41 @@ class _Families(NamedTuple):
     collision: jax.Array  # (M, 3, R), Θ′-scaled
 
 
-def _groups(settings: SolverSettings, knots_only: bool):
-    groups = row_groups(settings.horizon, settings.dt, settings.subsamples)
-    return groups[:1] if knots_only else groups
-
-
-def _rows(knots, derivative: int, settings: SolverSettings, knots_only: bool = False):
-    """The flown position, velocity or acceleration (``derivative`` 0, 1, 2) at every constraint
-    row (:func:`swarmgpt.safety.problem.row_groups`; only the knot rows with ``knots_only``):
-    knots (..., K+1) → (..., R)."""
-    h = STENCIL_HALF_WIDTH
-    parts = [sum(w * knots[..., g.r0 + m - h:g.r1 + m - h] for m, w in enumerate(g.taps[derivative]) if w != 0)
-             for g in _groups(settings, knots_only)]
-    return jnp.concatenate(parts, axis=-1)
-
-
-def _rows_adjoint(out, y, derivative: int, settings: SolverSettings, knots_only: bool = False):
-    """Transpose of :func:`_rows`: add row values y (3, R) into knot-space ``out`` (3, K+1)."""
-    h = STENCIL_HALF_WIDTH
-    start = 0
-    for g in _groups(settings, knots_only):
-        part = y[..., start:start + g.r1 - g.r0]
-        start += g.r1 - g.r0
-        for m, w in enumerate(g.taps[derivative]):
-            if w != 0:
-                out = out.at[..., g.r0 + m - h:g.r1 + m - h].add(w * part)
-    return out
-
-
-def _family_values(knots, neighbour_rows, problem: DroneProblem, settings: SolverSettings) -> _Families:
-    """Evaluate every constraint family on knot positions ``knots`` (3, K+1); ``neighbour_rows``
-    (M, 3, R) are the neighbours' flown positions at the rows."""
-    pos = _rows(knots, 0, settings)
-    acc = _rows(knots, 2, settings)
+def _knot_values(knots, wp_rows, nb_knots, data: HorizonData, settings: SolverSettings) -> _Families:
+    """Every constraint family on knot positions ``knots`` (3, K+1), against neighbours' knots
+    ``nb_knots`` (M, 3, K+1)."""
+    pos = knots @ data.rows_pos.T
+    acc = knots @ data.rows_acc.T
     theta = jnp.asarray(settings.theta)[:, None]
-    gravity = jnp.array([0.0, 0.0, GRAVITY])[:, None]
     return _Families(
-        waypoint=knots @ problem.wp_rows.T,
-        box=pos,
-        speed=_rows(knots, 1, settings),
-        accel=acc,
-        thrust=acc + gravity,
-        collision=(pos[None] - neighbour_rows) / theta[None],
-    )
+        waypoint=knots @ wp_rows.T, box=pos, speed=knots @ data.rows_vel.T, accel=acc,
+        thrust=acc + jnp.array([0.0, 0.0, GRAVITY])[:, None],
+        collision=(pos[None] - nb_knots @ data.rows_pos.T) / theta[None])
 
 
-def _family_adjoint(y: _Families, problem: DroneProblem, settings: SolverSettings):
-    """Transpose of :func:`_family_values`' linear part: knot-space vector (3, K+1)."""
+def _linear_values(eta, G_wp, data: HorizonData, settings: SolverSettings) -> _Families:
+    """The part of every family that varies with η (3, n); the rest is ``SolveContext.base``."""
+    pos = jnp.einsum("arn,an->ar", data.G_pos, eta)
+    acc = jnp.einsum("arn,an->ar", data.G_acc, eta)
     theta = jnp.asarray(settings.theta)[:, None]
-    out = y.waypoint @ problem.wp_rows
-    out = _rows_adjoint(out, y.box + jnp.sum(y.collision, axis=0) / theta, 0, settings)
-    out = _rows_adjoint(out, y.speed, 1, settings)
-    return _rows_adjoint(out, y.accel + y.thrust, 2, settings)
+    return _Families(waypoint=jnp.einsum("awn,an->aw", G_wp, eta), box=pos,
+                     speed=jnp.einsum("arn,an->ar", data.G_vel, eta), accel=acc, thrust=acc,
+                     collision=jnp.broadcast_to(pos / theta, (1,) + pos.shape))
+
+
+def _family_values(eta, ctx: "SolveContext", data: HorizonData, settings: SolverSettings) -> _Families:
+    """Every constraint family at η: the linear part plus its value at η = 0."""
+    return jax.tree_util.tree_map(jnp.add, _linear_values(eta, ctx.G_wp, data, settings), ctx.base)
+
+
+def _family_adjoint(y: _Families, G_wp, data: HorizonData, settings: SolverSettings):
+    """Transpose of :func:`_linear_values`: the η-space vector (3, n) Σ_f G_fᵀ y_f."""
+    theta = jnp.asarray(settings.theta)[:, None]
+    position = y.box + jnp.sum(y.collision, axis=0) / theta
+    return (jnp.einsum("awn,aw->an", G_wp, y.waypoint)
+            + jnp.einsum("arn,ar->an", data.G_pos, position)
+            + jnp.einsum("arn,ar->an", data.G_vel, y.speed)
+            + jnp.einsum("arn,ar->an", data.G_acc, y.accel + y.thrust))
 
 
 def _project(v: _Families, problem: DroneProblem, settings: SolverSettings) -> _Families:
@@ -202,8 +184,7 @@ def linear_cost(data: HorizonData, problem: DroneProblem, offset, settings: Solv
     """Gradient of the cost at η = 0, shape (3, n); ``offset`` = knot positions at η = 0 (3, K+1)."""
     on_knots = jnp.zeros_like(offset)
     on_knots = on_knots.at[:, 1:].add(settings.w_track * (offset[:, 1:] - problem.track))
-    acc = _rows(offset, 2, settings, knots_only=True)
-    on_knots = _rows_adjoint(on_knots, settings.w_smooth * acc, 2, settings, knots_only=True)
+    on_knots = on_knots + settings.w_smooth * (offset @ data.rows_smooth.T) @ data.rows_smooth
     return (jnp.einsum("akn,ak->an", data.P_eta, on_knots)
             + jnp.einsum("anp,ap->an", data.input_smooth, problem.pin))
 
@@ -225,15 +206,16 @@ class Iterate(NamedTuple):
 
 class SolveContext(NamedTuple):
     """What stays fixed during one solve: knot offsets (3, K+1) at η = 0, the cost gradient there
-    (3, n), the per-axis factorisation M(ρ)⁻¹ = T diag(1/(1+ρμ)) Tᵀ, the families' offsets."""
+    (3, n), the per-axis factorisation M(ρ)⁻¹ = T diag(1/(1+ρμ)) Tᵀ, the families' values at
+    η = 0 (``base``), the waypoint rows as maps from η (3, W, n)."""
 
     offset: jax.Array
     gradient0: jax.Array
     mu: jax.Array
     T: jax.Array
-    offset_values: _Families
+    base: _Families
     zeta_pinned: jax.Array
-    neighbour_rows: jax.Array
+    G_wp: jax.Array
 
 
 def prepare(data: HorizonData, problem: DroneProblem, settings: SolverSettings) -> SolveContext:
@@ -249,13 +231,11 @@ def prepare(data: HorizonData, problem: DroneProblem, settings: SolverSettings) 
     chol_inverse = jnp.linalg.inv(jnp.linalg.cholesky(hessian))
     S = penalty_matrix(data, problem, settings)
     mu, U = jnp.linalg.eigh(chol_inverse @ S @ jnp.swapaxes(chol_inverse, 1, 2))
-    neighbour_rows = _rows(problem.nb_knots, 0, settings)
     return SolveContext(
         offset=offset, gradient0=gradient0, mu=mu,
         T=jnp.swapaxes(chol_inverse, 1, 2) @ U,
-        offset_values=_family_values(offset, neighbour_rows, problem, settings),
-        zeta_pinned=jnp.einsum("zp,ap->az", data.pin_inverse, problem.pin),
-        neighbour_rows=neighbour_rows)
+        base=_knot_values(offset, problem.wp_rows, problem.nb_knots, data, settings),
+        zeta_pinned=jnp.einsum("zp,ap->az", data.pin_inverse, problem.pin), G_wp=G_wp)
 
 
 def _knots(data: HorizonData, ctx: SolveContext, eta):
@@ -270,7 +250,7 @@ def initial_iterate(data: HorizonData, problem: DroneProblem, settings: SolverSe
                     ctx: SolveContext) -> Iterate:
     """The warm start: η from the shifted previous plan, auxiliaries projected, multipliers 0."""
     eta0 = (problem.warm - ctx.zeta_pinned) @ data.null
-    values0 = _family_values(_knots(data, ctx, eta0), ctx.neighbour_rows, problem, settings)
+    values0 = _family_values(eta0, ctx, data, settings)
     aux0 = _project(values0, problem, settings)
     residuals0 = _relative_residuals(values0, aux0, problem, settings)
     return Iterate(eta=eta0, aux=aux0, lam=jax.tree_util.tree_map(jnp.zeros_like, values0),
@@ -285,10 +265,10 @@ def am_iteration(data: HorizonData, problem: DroneProblem, settings: SolverSetti
     rho = it.rho
     masks, weights = _masks(problem), penalty_weights(settings)
     target = jax.tree_util.tree_map(lambda h, c, lam, m, w: (rho * w * (h - c) - lam) * m,
-                                    it.aux, ctx.offset_values, it.lam, masks, weights)
-    rhs = -ctx.gradient0 + jnp.einsum("akn,ak->an", data.P_eta, _family_adjoint(target, problem, settings))
+                                    it.aux, ctx.base, it.lam, masks, weights)
+    rhs = -ctx.gradient0 + _family_adjoint(target, ctx.G_wp, data, settings)
     eta = jnp.einsum("anm,am->an", ctx.T, jnp.einsum("anm,an->am", ctx.T, rhs) / (1.0 + rho * ctx.mu))
-    values = _family_values(_knots(data, ctx, eta), ctx.neighbour_rows, problem, settings)
+    values = _family_values(eta, ctx, data, settings)
     shifted = jax.tree_util.tree_map(lambda v, lam, w: v + lam / (rho * w), values, it.lam, weights)
     aux = _project(shifted, problem, settings)
     lam = jax.tree_util.tree_map(lambda lam, v, h, m, w: (lam + rho * w * (v - h)) * m,
@@ -306,6 +286,15 @@ def am_iteration(data: HorizonData, problem: DroneProblem, settings: SolverSetti
                    best_eta=jnp.where(better, eta, it.best_eta),
                    best_score=jnp.where(better, score, it.best_score),
                    best_residuals=jnp.where(better, residuals, it.best_residuals))
+
+
+def previous_plan(data: HorizonData, problem: DroneProblem, settings: SolverSettings) -> SolveResult:
+    """The warm start (the previous plan, shifted by one step) judged against this problem's
+    constraints, without iterating: ``converged`` says whether it still meets every one."""
+    ctx = prepare(data, problem, settings)
+    it = initial_iterate(data, problem, settings, ctx)
+    return SolveResult(zeta=problem.warm, knots=_knots(data, ctx, it.eta), iterations=jnp.asarray(0),
+                       converged=it.score <= 1.0, score=it.score, residuals=it.best_residuals)
 
 
 def solve(data: HorizonData, problem: DroneProblem, settings: SolverSettings) -> SolveResult:
