@@ -21,9 +21,11 @@ def test_the_filter_records_where_more_drones_were_near_than_it_constrains():
     roomy = filter_reference(reference, _config(start, 16))
     assert roomy.crowded.shape == roomy.converged.shape and not roomy.crowded.any()  # 9 others < 16
     cramped = filter_reference(reference, _config(start, 2))
-    # Through the centre every drone meets all nine others; hovering back on the circle at the
-    # end, only its two neighbours are near.
-    assert cramped.crowded.all(axis=1)[:8].all() and not cramped.crowded[-1].any()
+    # Through the centre every drone meets all nine others: a drone with more than two of them
+    # before it in the solve order has a pair it cannot check (drones 3 … 9), the first three
+    # never; hovering back on the circle at the end, only its two neighbours are near.
+    assert cramped.crowded[:8, 3:].all() and not cramped.crowded[:, :3].any()
+    assert not cramped.crowded[-1].any()
     # The record survives the show folder's npz round trip; older folders without it still load.
     arrays = cramped.arrays()
     np.testing.assert_array_equal(Trajectories.from_arrays(arrays).crowded, cramped.crowded)

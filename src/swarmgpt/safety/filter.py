@@ -37,8 +37,6 @@ from swarmgpt.safety.types import SafetyInputError, Trajectories
 
 #: Dense output: at least this rate, and a whole number of samples per control step.
 MIN_DENSE_RATE_HZ = 100.0
-#: Neighbour search looks at every this-many knots of the predictions.
-NEIGHBOUR_KNOT_STRIDE = 1
 FALLBACK_HOLD = 3
 FALLBACK_KEEP = 4  # the previous plan, still feasible, kept
 #: Share of the soft-waypoint weight at fallback 2: a pull weak enough to give way to neighbours
@@ -111,10 +109,19 @@ def initial_state(data: HorizonData, positions: np.ndarray, first_track: np.ndar
 
 def select_neighbours(plans: jax.Array, track: jax.Array,
                       settings: SolverSettings) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """The nearest drones within ``neighbour_factor`` (Θ′-scaled), at most ``max_neighbours``.
+    """The drones within ``neighbour_factor`` (Θ′-scaled) that each drone constrains, at most
+    ``max_neighbours``: first the near drones that solve before it in the step (nearest first),
+    then the near ones after it.
 
     Two drones are near when their predictions or their references come close anywhere in the
     horizon: predictions alone miss the first step, when every plan still says "hover".
+
+    A pair is safe when the later drone of the two (Gauss–Seidel order) constrains the earlier
+    one, whose fresh plan it sees; the earlier drone only sees the later one's previous plan. So
+    a crowd is resolved by priority: each drone spends its slots on the drones before it, and a
+    pair goes unchecked only when more than ``max_neighbours`` near drones come before one drone
+    (a crowd of more than max_neighbours + 1 round one drone, where the nearest-first choice
+    already fails at max_neighbours + 1).
 
     Args:
         plans: predicted knots 0 … K, shape (N, 3, K+1), m.
@@ -122,24 +129,35 @@ def select_neighbours(plans: jax.Array, track: jax.Array,
 
     Returns:
         index (N, M) and mask (N, M) with M = min(max_neighbours, N − 1) (at least 1), and
-        crowded (N,): more drones were near than there are slots, so some went unconstrained.
+        crowded (N,): more drones before it were near than there are slots, so a pair may have
+        gone unchecked.
     """
     n = plans.shape[0]
     theta = jnp.asarray(settings.theta)
-    stride = NEIGHBOUR_KNOT_STRIDE
-    paths = jnp.concatenate([plans[:, :, ::stride], track[:, :, stride - 1::stride]], axis=2)
-    samples = jnp.swapaxes(paths, 1, 2) / theta  # (N, J, 3)
 
-    def closer(best, sample):
-        d2 = jnp.sum((sample[:, None, :] - sample[None, :, :]) ** 2, axis=-1)
-        return jnp.minimum(best, d2), None
+    def closest(paths):
+        """Smallest Θ′-scaled distance² over the knots of ``paths`` (N, 3, J) for every pair."""
+        def closer(best, sample):
+            d2 = jnp.sum((sample[:, None, :] - sample[None, :, :]) ** 2, axis=-1)
+            return jnp.minimum(best, d2), None
 
-    min_d2, _ = jax.lax.scan(closer, jnp.full((n, n), jnp.inf), jnp.swapaxes(samples, 0, 1))
-    min_d2 = jnp.where(jnp.eye(n, dtype=bool), jnp.inf, min_d2)
+        samples = jnp.moveaxis(paths, 2, 0) / theta  # (J, N, 3)
+        best, _ = jax.lax.scan(closer, jnp.full((n, n), jnp.inf), samples)
+        return jnp.where(jnp.eye(n, dtype=bool), jnp.inf, best)
+
+    # Predictions rank the neighbours (where each drone now means to fly); a reference that
+    # comes close marks a drone near too, but many references may cross one point at once.
+    planned = closest(plans)
+    min_d2 = jnp.minimum(planned, closest(track))
     m = max(1, min(settings.max_neighbours, n - 1))
-    neg, index = jax.lax.top_k(-min_d2, m)
     near2 = settings.neighbour_factor**2
-    return index, -neg < near2, jnp.sum(min_d2 < near2, axis=1) > m
+    near = min_d2 < near2
+    before = jnp.arange(n)[None, :] < jnp.arange(n)[:, None]  # [r, j]: j solves before r
+    # Near drones before r rank first (by distance), then near ones after r, then the rest.
+    rank = jnp.where(near, jnp.minimum(planned, near2) + jnp.where(before, 0.0, 2 * near2), jnp.inf)
+    _, index = jax.lax.top_k(-rank, m)
+    mask = jnp.take_along_axis(near, index, axis=1)
+    return index, mask, jnp.sum(near & before, axis=1) > m
 
 
 def _attempt(data: HorizonData, settings: SolverSettings, problem: DroneProblem, slow, level) -> SolveResult:
