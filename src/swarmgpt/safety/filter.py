@@ -39,6 +39,8 @@ from swarmgpt.safety.types import SafetyInputError, Trajectories
 MIN_DENSE_RATE_HZ = 100.0
 FALLBACK_HOLD = 3
 FALLBACK_KEEP = 4  # the previous plan, still feasible, kept
+#: Neighbour-slot counts compiled besides the neighbour limit (see _solve_with_fewest_slots).
+NEIGHBOUR_SLOT_SIZES = (1, 4)
 #: Share of the soft-waypoint weight at fallback 2: a pull weak enough to give way to neighbours
 #: where the full pull (fallback 1) finds no feasible plan, strong enough to keep approaching.
 SLOW_WAYPOINT_PULL = 0.1
@@ -205,6 +207,27 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
     return best, used, spent
 
 
+def slot_sizes(settings: SolverSettings, n_drones: int) -> tuple[int, ...]:
+    """The neighbour-slot counts the step is compiled for (the largest is the neighbour limit)."""
+    m = max(1, min(settings.max_neighbours, n_drones - 1))
+    return tuple(sorted({min(k, m) for k in NEIGHBOUR_SLOT_SIZES} | {m}))
+
+
+def _solve_with_fewest_slots(data, settings, problem: DroneProblem, slow):
+    """:func:`_solve_with_fallbacks` on the smallest compiled slot count that holds every real
+    neighbour (near ones come first in ``select_neighbours``' order): the collision family costs
+    in proportion to its slots, and most drones have few or no neighbours near."""
+    sizes = slot_sizes(settings, problem.nb_mask.shape[0] + 1)
+    count = jnp.sum(problem.nb_mask.astype(int))
+    branch = jnp.searchsorted(jnp.asarray(sizes), count)
+
+    def with_slots(k):
+        return lambda p: _solve_with_fallbacks(data, settings, p._replace(nb_knots=p.nb_knots[:k],
+                                                                          nb_mask=p.nb_mask[:k]), slow)
+
+    return jax.lax.switch(branch, [with_slots(k) for k in sizes], problem)
+
+
 def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
                 inputs: StepInputs) -> tuple[FilterState, StepStats]:
     """One control step for the whole swarm (pure; jit with ``settings`` static)."""
@@ -216,7 +239,7 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
             wp_target=inputs.wp_target[r], wp_mask=inputs.wp_mask[r],
             wp_soft=jnp.zeros_like(inputs.wp_mask[r]), nb_knots=plans[index[r]],
             nb_mask=mask[r], warm=state.warm[r])
-        result, level, spent = _solve_with_fallbacks(data, settings, problem, inputs.slow[r])
+        result, level, spent = _solve_with_fewest_slots(data, settings, problem, inputs.slow[r])
         plans = plans.at[r].set(result.knots)
         return plans, (result.zeta, result.converged, result.score, level, spent, result.residuals)
 
