@@ -9,10 +9,10 @@ step earlier, so the flown state x_{k+1} = A x_k + B u_k never depends on a solv
 happened yet.
 
 A solve that does not converge is retried with fallbacks (1 waypoint equalities softened into the
-cost, 2 the reference slowed to half speed, 3 hold position). When none converges, the drone
-keeps its previous plan (4) if that still meets every flight constraint: every neighbour has
-planned around it, so keeping it breaks nothing; only when that fails too is the best attempt
-kept, flagged as not converged. The certificate (:func:`swarmgpt.safety.certify`) decides whether the result is safe.
+cost, 2 the reference slowed to half speed, 3 hold position); the best attempt is kept and
+flagged. Every attempt starts from the drone's previous plan and returns its best iterate, so
+a fallback (which has no waypoint equalities) returns the previous plan, which every neighbour
+planned around, whenever that still meets every flight constraint and nothing better was found. The certificate (:func:`swarmgpt.safety.certify`) decides whether the result is safe.
 
 The state of the filter is data (:class:`FilterState`), a step is a pure jitted function of it,
 and :func:`filter_reference` is the thin shell that loops and reports progress.
@@ -32,13 +32,12 @@ from swarmgpt.errors import ConfigError
 from swarmgpt.motion.types import Reference
 from swarmgpt.safety.flown import dense_from_knots, interpolation_weights
 from swarmgpt.safety.problem import HorizonData, SolverSettings, build_horizon, solver_settings
-from swarmgpt.safety.solver import DroneProblem, SolveResult, previous_plan, solve
+from swarmgpt.safety.solver import DroneProblem, SolveResult, solve
 from swarmgpt.safety.types import SafetyInputError, Trajectories
 
 #: Dense output: at least this rate, and a whole number of samples per control step.
 MIN_DENSE_RATE_HZ = 100.0
 FALLBACK_HOLD = 3
-FALLBACK_KEEP = 4  # the previous plan, still feasible, kept
 #: Neighbour-slot counts compiled besides the neighbour limit (see _solve_with_fewest_slots).
 NEIGHBOUR_SLOT_SIZES = (1, 4)
 #: Share of the soft-waypoint weight at fallback 2: a pull weak enough to give way to neighbours
@@ -195,15 +194,6 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
 
     best, _, used, spent = jax.lax.while_loop(
         not_done, next_level, (first, jnp.asarray(0), jnp.asarray(0), first.iterations))
-
-    def keep_if_feasible(best, used):
-        # Judged without waypoints: a plan that is safe to fly but late beats one that is not.
-        kept = previous_plan(data, problem._replace(wp_mask=jnp.zeros_like(problem.wp_mask)), settings)
-        take = kept.converged
-        return (jax.tree_util.tree_map(lambda a, b: jnp.where(take, a, b), kept, best),
-                jnp.where(take, FALLBACK_KEEP, used))
-
-    best, used = jax.lax.cond(best.converged, lambda b, u: (b, u), keep_if_feasible, best, used)
     return best, used, spent
 
 

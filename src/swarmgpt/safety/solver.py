@@ -288,15 +288,6 @@ def am_iteration(data: HorizonData, problem: DroneProblem, settings: SolverSetti
                    best_residuals=jnp.where(better, residuals, it.best_residuals))
 
 
-def previous_plan(data: HorizonData, problem: DroneProblem, settings: SolverSettings) -> SolveResult:
-    """The warm start (the previous plan, shifted by one step) judged against this problem's
-    constraints, without iterating: ``converged`` says whether it still meets every one."""
-    ctx = prepare(data, problem, settings)
-    it = initial_iterate(data, problem, settings, ctx)
-    return SolveResult(zeta=problem.warm, knots=_knots(data, ctx, it.eta), iterations=jnp.asarray(0),
-                       converged=it.score <= 1.0, score=it.score, residuals=it.best_residuals)
-
-
 def solve(data: HorizonData, problem: DroneProblem, settings: SolverSettings) -> SolveResult:
     """Solve one drone's horizon problem from its warm start; returns the best iterate found."""
     ctx = prepare(data, problem, settings)
