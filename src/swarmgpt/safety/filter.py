@@ -12,7 +12,8 @@ A solve that does not converge is retried with fallbacks (1 waypoint equalities 
 cost, 2 the reference slowed to half speed, 3 hold position); the best attempt is kept and
 flagged. Every attempt starts from the drone's previous plan and returns its best iterate, so
 a fallback (which has no waypoint equalities) returns the previous plan, which every neighbour
-planned around, whenever that still meets every flight constraint and nothing better was found. The certificate (:func:`swarmgpt.safety.certify`) decides whether the result is safe.
+planned around, whenever that still meets every flight constraint and nothing better was found.
+The certificate (:func:`swarmgpt.safety.certify`) decides whether the result is safe.
 
 The state of the filter is data (:class:`FilterState`), a step is a pure jitted function of it,
 and :func:`filter_reference` is the thin shell that loops and reports progress.
@@ -38,8 +39,6 @@ from swarmgpt.safety.types import SafetyInputError, Trajectories
 #: Dense output: at least this rate, and a whole number of samples per control step.
 MIN_DENSE_RATE_HZ = 100.0
 FALLBACK_HOLD = 3
-#: Neighbour-slot counts compiled besides the neighbour limit (see _solve_with_fewest_slots).
-NEIGHBOUR_SLOT_SIZES = (1, 4)
 #: Share of the soft-waypoint weight at fallback 2: a pull weak enough to give way to neighbours
 #: where the full pull (fallback 1) finds no feasible plan, strong enough to keep approaching.
 SLOW_WAYPOINT_PULL = 0.1
@@ -197,27 +196,6 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
     return best, used, spent
 
 
-def slot_sizes(settings: SolverSettings, n_drones: int) -> tuple[int, ...]:
-    """The neighbour-slot counts the step is compiled for (the largest is the neighbour limit)."""
-    m = max(1, min(settings.max_neighbours, n_drones - 1))
-    return tuple(sorted({min(k, m) for k in NEIGHBOUR_SLOT_SIZES} | {m}))
-
-
-def _solve_with_fewest_slots(data, settings, problem: DroneProblem, slow):
-    """:func:`_solve_with_fallbacks` on the smallest compiled slot count that holds every real
-    neighbour (near ones come first in ``select_neighbours``' order): the collision family costs
-    in proportion to its slots, and most drones have few or no neighbours near."""
-    sizes = slot_sizes(settings, problem.nb_mask.shape[0] + 1)
-    count = jnp.sum(problem.nb_mask.astype(int))
-    branch = jnp.searchsorted(jnp.asarray(sizes), count)
-
-    def with_slots(k):
-        return lambda p: _solve_with_fallbacks(data, settings, p._replace(nb_knots=p.nb_knots[:k],
-                                                                          nb_mask=p.nb_mask[:k]), slow)
-
-    return jax.lax.switch(branch, [with_slots(k) for k in sizes], problem)
-
-
 def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
                 inputs: StepInputs) -> tuple[FilterState, StepStats]:
     """One control step for the whole swarm (pure; jit with ``settings`` static)."""
@@ -229,7 +207,7 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
             wp_target=inputs.wp_target[r], wp_mask=inputs.wp_mask[r],
             wp_soft=jnp.zeros_like(inputs.wp_mask[r]), nb_knots=plans[index[r]],
             nb_mask=mask[r], warm=state.warm[r])
-        result, level, spent = _solve_with_fewest_slots(data, settings, problem, inputs.slow[r])
+        result, level, spent = _solve_with_fallbacks(data, settings, problem, inputs.slow[r])
         plans = plans.at[r].set(result.knots)
         return plans, (result.zeta, result.converged, result.score, level, spent, result.residuals)
 
