@@ -54,14 +54,23 @@ class RowGroup(NamedTuple):
     taps: np.ndarray
 
 
+#: In-between samples are constrained on this many intervals from the first constrained one.
+#: Every interval is flown only after it has passed through them (the plan moves one interval
+#: per step), and by then its knots hardly change (the pinned input and the model's lag fix the
+#: next few); beyond them the knots alone shape the plan, at a fraction of the cost.
+SUBSAMPLED_INTERVALS = 16
+
+
 def row_groups(horizon: int, dt: float, subsamples: int) -> tuple[RowGroup, ...]:
     """The constraint rows of a solve: knots 2 … K − 2 (fraction 0), then every other sample
-    fraction of intervals 2 … K − 3 (their six knots must lie in the horizon)."""
+    fraction of intervals 2 … 2 + SUBSAMPLED_INTERVALS − 1 (and ≤ K − 3: their six knots must lie
+    in the horizon)."""
     first, last = constrained_knots(horizon)
     groups = []
     for fraction in sample_fractions(subsamples):
         taps = np.stack([segment_weights(np.array([fraction]), dt, d)[0] for d in range(3)])
-        groups.append(RowGroup(float(fraction), first, last if fraction == 0.0 else last - 1, taps))
+        end = last if fraction == 0.0 else min(last - 1, first + SUBSAMPLED_INTERVALS)
+        groups.append(RowGroup(float(fraction), first, end, taps))
     return tuple(groups)
 
 
