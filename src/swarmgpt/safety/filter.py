@@ -118,10 +118,8 @@ def select_neighbours(plans: jax.Array, track: jax.Array,
 
     A pair is safe when the later drone of the two (Gauss–Seidel order) constrains the earlier
     one, whose fresh plan it sees; the earlier drone only sees the later one's previous plan. So
-    a crowd is resolved by priority: each drone spends its slots on the drones before it, and a
-    pair goes unchecked only when more than ``max_neighbours`` near drones come before one drone
-    (a crowd of more than max_neighbours + 1 round one drone, where the nearest-first choice
-    already fails at max_neighbours + 1).
+    each drone spends its slots on the drones before it first: every pair is checked unless more
+    than ``max_neighbours`` near drones come before one drone (``crowded`` then says so).
 
     Args:
         plans: predicted knots 0 … K, shape (N, 3, K+1), m.
