@@ -25,8 +25,7 @@ import jax
 import jax.numpy as jnp
 
 from swarmgpt.config import GRAVITY
-from swarmgpt.safety.flown import ACCELERATION_STENCIL, STENCIL_HALF_WIDTH, VELOCITY_STENCIL
-from swarmgpt.safety.problem import HorizonData, SolverSettings, constrained_knots
+from swarmgpt.safety.problem import HorizonData, SolverSettings
 from swarmgpt.safety.projections import (project_annulus, project_ball, project_box,
                                          project_outside_unit_ball)
 
@@ -82,48 +81,41 @@ class _Families(NamedTuple):
     collision: jax.Array  # (M, 3, R), Θ′-scaled
 
 
-def _stencil(knots, stencil, r0, r1):
-    """Σ_m stencil[m] · knots[:, i + m − 2] for rows i = r0 … r1−1."""
-    h = STENCIL_HALF_WIDTH
-    return sum(c * knots[:, r0 + m - h:r1 + m - h] for m, c in enumerate(stencil) if c != 0)
-
-
-def _stencil_adjoint(out, y, stencil, r0, r1):
-    """Transpose of :func:`_stencil`: add y's contributions into knot-space ``out``."""
-    h = STENCIL_HALF_WIDTH
-    for m, c in enumerate(stencil):
-        if c != 0:
-            out = out.at[:, r0 + m - h:r1 + m - h].add(c * y)
-    return out
-
-
-def _family_values(knots, problem: DroneProblem, settings: SolverSettings) -> _Families:
-    """Evaluate every constraint family on knot positions ``knots`` (3, K+1)."""
-    r0, r1 = constrained_knots(settings.horizon)
-    pos = knots[:, r0:r1]
-    vel = _stencil(knots, VELOCITY_STENCIL, r0, r1) / settings.dt
-    acc = _stencil(knots, ACCELERATION_STENCIL, r0, r1) / settings.dt**2
+def _knot_values(knots, wp_rows, nb_knots, data: HorizonData, settings: SolverSettings) -> _Families:
+    """Every constraint family on knot positions ``knots`` (3, K+1), against neighbours' knots
+    ``nb_knots`` (M, 3, K+1)."""
+    pos = knots @ data.rows_pos.T
+    acc = knots @ data.rows_acc.T
     theta = jnp.asarray(settings.theta)[:, None]
-    gravity = jnp.array([0.0, 0.0, GRAVITY])[:, None]
     return _Families(
-        waypoint=knots @ problem.wp_rows.T,
-        box=pos,
-        speed=vel,
-        accel=acc,
-        thrust=acc + gravity,
-        collision=(pos[None] - problem.nb_knots[:, :, r0:r1]) / theta[None],
-    )
+        waypoint=knots @ wp_rows.T, box=pos, speed=knots @ data.rows_vel.T, accel=acc,
+        thrust=acc + jnp.array([0.0, 0.0, GRAVITY])[:, None],
+        collision=(pos[None] - nb_knots @ data.rows_pos.T) / theta[None])
 
 
-def _family_adjoint(y: _Families, problem: DroneProblem, settings: SolverSettings):
-    """Transpose of :func:`_family_values`' linear part: knot-space vector (3, K+1)."""
-    dt = settings.dt
-    r0, r1 = constrained_knots(settings.horizon)
+def _linear_values(eta, G_wp, data: HorizonData, settings: SolverSettings) -> _Families:
+    """The part of every family that varies with η (3, n); the rest is ``SolveContext.base``."""
+    pos = jnp.einsum("arn,an->ar", data.G_pos, eta)
+    acc = jnp.einsum("arn,an->ar", data.G_acc, eta)
     theta = jnp.asarray(settings.theta)[:, None]
-    out = y.waypoint @ problem.wp_rows
-    out = out.at[:, r0:r1].add(y.box + jnp.sum(y.collision, axis=0) / theta)
-    out = _stencil_adjoint(out, y.speed / dt, VELOCITY_STENCIL, r0, r1)
-    return _stencil_adjoint(out, (y.accel + y.thrust) / dt**2, ACCELERATION_STENCIL, r0, r1)
+    return _Families(waypoint=jnp.einsum("awn,an->aw", G_wp, eta), box=pos,
+                     speed=jnp.einsum("arn,an->ar", data.G_vel, eta), accel=acc, thrust=acc,
+                     collision=jnp.broadcast_to(pos / theta, (1,) + pos.shape))
+
+
+def _family_values(eta, ctx: "SolveContext", data: HorizonData, settings: SolverSettings) -> _Families:
+    """Every constraint family at η: the linear part plus its value at η = 0."""
+    return jax.tree_util.tree_map(jnp.add, _linear_values(eta, ctx.G_wp, data, settings), ctx.base)
+
+
+def _family_adjoint(y: _Families, G_wp, data: HorizonData, settings: SolverSettings):
+    """Transpose of :func:`_linear_values`: the η-space vector (3, n) Σ_f G_fᵀ y_f."""
+    theta = jnp.asarray(settings.theta)[:, None]
+    position = y.box + jnp.sum(y.collision, axis=0) / theta
+    return (jnp.einsum("awn,aw->an", G_wp, y.waypoint)
+            + jnp.einsum("arn,ar->an", data.G_pos, position)
+            + jnp.einsum("arn,ar->an", data.G_vel, y.speed)
+            + jnp.einsum("arn,ar->an", data.G_acc, y.accel + y.thrust))
 
 
 def _project(v: _Families, problem: DroneProblem, settings: SolverSettings) -> _Families:
@@ -190,12 +182,9 @@ def penalty_matrix(data: HorizonData, problem: DroneProblem, settings: SolverSet
 
 def linear_cost(data: HorizonData, problem: DroneProblem, offset, settings: SolverSettings) -> jax.Array:
     """Gradient of the cost at η = 0, shape (3, n); ``offset`` = knot positions at η = 0 (3, K+1)."""
-    dt = settings.dt
-    r0, r1 = constrained_knots(settings.horizon)
     on_knots = jnp.zeros_like(offset)
     on_knots = on_knots.at[:, 1:].add(settings.w_track * (offset[:, 1:] - problem.track))
-    acc = _stencil(offset, ACCELERATION_STENCIL, r0, r1) / dt**2
-    on_knots = _stencil_adjoint(on_knots, settings.w_smooth * acc / dt**2, ACCELERATION_STENCIL, r0, r1)
+    on_knots = on_knots + settings.w_smooth * (offset @ data.rows_smooth.T) @ data.rows_smooth
     return (jnp.einsum("akn,ak->an", data.P_eta, on_knots)
             + jnp.einsum("anp,ap->an", data.input_smooth, problem.pin))
 
@@ -217,14 +206,16 @@ class Iterate(NamedTuple):
 
 class SolveContext(NamedTuple):
     """What stays fixed during one solve: knot offsets (3, K+1) at η = 0, the cost gradient there
-    (3, n), the per-axis factorisation M(ρ)⁻¹ = T diag(1/(1+ρμ)) Tᵀ, the families' offsets."""
+    (3, n), the per-axis factorisation M(ρ)⁻¹ = T diag(1/(1+ρμ)) Tᵀ, the families' values at
+    η = 0 (``base``), the waypoint rows as maps from η (3, W, n)."""
 
     offset: jax.Array
     gradient0: jax.Array
     mu: jax.Array
     T: jax.Array
-    offset_values: _Families
+    base: _Families
     zeta_pinned: jax.Array
+    G_wp: jax.Array
 
 
 def prepare(data: HorizonData, problem: DroneProblem, settings: SolverSettings) -> SolveContext:
@@ -243,8 +234,8 @@ def prepare(data: HorizonData, problem: DroneProblem, settings: SolverSettings) 
     return SolveContext(
         offset=offset, gradient0=gradient0, mu=mu,
         T=jnp.swapaxes(chol_inverse, 1, 2) @ U,
-        offset_values=_family_values(offset, problem, settings),
-        zeta_pinned=jnp.einsum("zp,ap->az", data.pin_inverse, problem.pin))
+        base=_knot_values(offset, problem.wp_rows, problem.nb_knots, data, settings),
+        zeta_pinned=jnp.einsum("zp,ap->az", data.pin_inverse, problem.pin), G_wp=G_wp)
 
 
 def _knots(data: HorizonData, ctx: SolveContext, eta):
@@ -259,7 +250,7 @@ def initial_iterate(data: HorizonData, problem: DroneProblem, settings: SolverSe
                     ctx: SolveContext) -> Iterate:
     """The warm start: η from the shifted previous plan, auxiliaries projected, multipliers 0."""
     eta0 = (problem.warm - ctx.zeta_pinned) @ data.null
-    values0 = _family_values(_knots(data, ctx, eta0), problem, settings)
+    values0 = _family_values(eta0, ctx, data, settings)
     aux0 = _project(values0, problem, settings)
     residuals0 = _relative_residuals(values0, aux0, problem, settings)
     return Iterate(eta=eta0, aux=aux0, lam=jax.tree_util.tree_map(jnp.zeros_like, values0),
@@ -274,10 +265,10 @@ def am_iteration(data: HorizonData, problem: DroneProblem, settings: SolverSetti
     rho = it.rho
     masks, weights = _masks(problem), penalty_weights(settings)
     target = jax.tree_util.tree_map(lambda h, c, lam, m, w: (rho * w * (h - c) - lam) * m,
-                                    it.aux, ctx.offset_values, it.lam, masks, weights)
-    rhs = -ctx.gradient0 + jnp.einsum("akn,ak->an", data.P_eta, _family_adjoint(target, problem, settings))
+                                    it.aux, ctx.base, it.lam, masks, weights)
+    rhs = -ctx.gradient0 + _family_adjoint(target, ctx.G_wp, data, settings)
     eta = jnp.einsum("anm,am->an", ctx.T, jnp.einsum("anm,an->am", ctx.T, rhs) / (1.0 + rho * ctx.mu))
-    values = _family_values(_knots(data, ctx, eta), problem, settings)
+    values = _family_values(eta, ctx, data, settings)
     shifted = jax.tree_util.tree_map(lambda v, lam, w: v + lam / (rho * w), values, it.lam, weights)
     aux = _project(shifted, problem, settings)
     lam = jax.tree_util.tree_map(lambda lam, v, h, m, w: (lam + rho * w * (v - h)) * m,
