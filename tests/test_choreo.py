@@ -16,7 +16,7 @@ from swarmgpt.choreo import (DesignFailed, DesignSession, LLMError, LocalBackend
 from swarmgpt.choreo import feedback, prompt
 from swarmgpt.choreo.backends import Completion, extract_json_text
 from swarmgpt.choreo.designer import _Composer
-from swarmgpt.choreo.levels import decision_primitives, feasible_levels
+from swarmgpt.choreo.levels import decision_primitives, part_options
 from swarmgpt.choreo.parts import analysis_until, grid_step, plan_parts
 from swarmgpt.choreo.schema import actions_schema, decision_schema, waypoints_schema
 from swarmgpt.config import config_from_dict, load_config
@@ -109,9 +109,10 @@ def test_analysis_until_keeps_the_beats_so_far():
 # -- schemas -------------------------------------------------------------------------------
 def test_every_schema_is_valid_and_compiles_to_a_llama_grammar(trio):
     beats = [0, 2, 4, 6, 8]
-    levels = {name: feasible_levels(REGISTRY[name], trio.positions, 4.0, trio)
-              for name in decision_primitives(REGISTRY)}
-    levels = {k: v for k, v in levels.items() if v is not None}
+    levels = {}
+    for option in part_options(REGISTRY, decision_primitives(REGISTRY), trio.positions, 4.0, trio):
+        levels.setdefault(option.primitive, []).append(option.params)
+    assert len(levels) >= 10
     for schema in (actions_schema(REGISTRY, 3, beats), decision_schema(levels),
                    waypoints_schema(3, beats[1:], trio.arena.lo, trio.arena.hi)):
         jsonschema.Draft202012Validator.check_schema(schema)
@@ -128,19 +129,22 @@ def test_actions_schema_is_a_union_keyed_on_the_primitive():
     assert rotate["axis"] == {"enum": ["x", "y", "z"]}
 
 
-def test_decision_levels_only_offer_values_that_fly(trio):
+def test_decision_options_only_offer_what_flies(trio):
     # 4 s to turn: 720 degrees would need > 1.73 m/s for a drone 1 m from the centre.
-    levels = feasible_levels(REGISTRY["rotate"], trio.positions, 4.0, trio)
+    options = part_options(REGISTRY, ["rotate"], trio.positions, 4.0, trio)
     # The row lies along x at 1 m: turning it about x moves nothing, and 90 degrees about y
     # would put drone 0 at z = 0, under the floor limit of 0.1 m. Only z is offered.
-    assert levels["axis"] == ["z"]
-    assert 0 not in levels["angle_deg"]  # no turn is no motion
-    assert 90 in levels["angle_deg"] and 720 not in levels["angle_deg"] and max(levels["angle_deg"]) > 90
-    for angle in levels["angle_deg"]:
-        limits = REGISTRY["rotate"].implied_limits(trio.positions, 4.0, {"angle_deg": angle, "axis": "z"}, trio)
+    assert {o.params["axis"] for o in options} == {"z"}
+    angles = sorted(o.params["angle_deg"] for o in options)
+    assert 0 not in angles  # no turn is no motion
+    assert 90 in angles and 720 not in angles and max(angles) > 90
+    for option in options:
+        limits = REGISTRY["rotate"].implied_limits(trio.positions, 4.0, option.params, trio)
         assert limits.peak_speed.max() <= trio.limits.v_max
+        # Each option carries what it does: a turn about z is all circling.
+        assert option.measures.circling > 0.95 and option.measures.mean_speed > 0
     # A formation's height stays inside the room.
-    heights = feasible_levels(REGISTRY["form_circle"], trio.positions, 4.0, trio)["height_m"]
+    heights = [o.params["height_m"] for o in part_options(REGISTRY, ["form_circle"], trio.positions, 4.0, trio)]
     assert heights and all(trio.arena.min[2] <= h <= trio.arena.max[2] for h in heights)
 
 
@@ -324,49 +328,48 @@ def test_a_decision_that_fails_takes_its_primitive_off_the_menu(trio):
     # Each value flies on its own with the others at their example values; the largest of
     # all together is too fast.
     song = analysis_from_beats(np.arange(17) * 0.5)  # one part of 8 s
-    levels = feasible_levels(REGISTRY["spiral"], trio.positions, 8.0, trio)
-    greedy = {name: max(values) for name, values in levels.items()}
-    backend = ScriptedBackend([json.dumps({"reading": "wild", "primitive": "spiral", "params": greedy}),
-                               json.dumps({"reading": "calm", "primitive": "hold", "params": {}})])
-    result = design(song, trio, "x", backend)
-    assert any("would fly" in p for p in result.attempts[0].problems)
+    greedy = {"turns": 3, "radius_factor": 3, "rise_m": 2}  # far too fast: never offered
+    backend = FirstChoiceBackend(first=json.dumps({"primitive": "spiral", "params": greedy}))
+    result = design(song, trio, "spirals", backend)
+    assert any("at params:" in p and "is not one of" in p for p in result.attempts[0].problems)
     offered = [b["properties"]["primitive"]["const"] for b in backend.schemas[1]["anyOf"]]
     first = [b["properties"]["primitive"]["const"] for b in backend.schemas[0]["anyOf"]]
     assert "spiral" in first and offered == [p for p in first if p != "spiral"]
     assert backend.requests[1][-1]["content"].splitlines()[-2] == (
         "Pick another primitive than spiral: one of " + ", ".join(offered) + ".")
-    assert result.choreography.actions[0].primitive == "hold"
+    assert result.choreography.actions[0].primitive == offered[0]
 
 
 def test_parts_are_merged_into_one_contiguous_choreography(trio):
     song = sectioned(32, 120, [-24, -9])
-    answers = [json.dumps({"reading": f"part {k}", "primitive": p, "params": params})
-               for k, (p, params) in enumerate([("hold", {}), ("move_z", {"dz_m": 0.5})])]
-    backend = ScriptedBackend(answers)
+    backend = FirstChoiceBackend()
     result = design(song, trio, "x", backend)
     actions = result.choreography.actions
-    assert [(a.primitive, a.start_beat, a.end_beat) for a in actions] == [("hold", 0, 16), ("move_z", 16, 31)]
-    assert result.choreography.reading == "part 1: part 0 | part 2: part 1"
+    assert [(a.start_beat, a.end_beat) for a in actions] == [(0, 16), (16, 31)]
+    # The reading is the project's, from the music (the words "x" say nothing).
+    assert result.choreography.reading.startswith("Music: ") and "could not read" in result.choreography.reading
     # The second part's prompt starts from where the first left the drones.
     assert "The drones at beat 16: 3 drones" in backend.requests[1][1]["content"]
     # The first part's primitive may not come back in the second.
-    assert "Primitives allowed in this part:" in backend.requests[1][1]["content"]
     allowed = backend.requests[1][1]["content"].split("Primitives allowed in this part: ")[1].split(".")[0]
-    assert "hold" not in allowed.split(", ") and "move_z" in allowed.split(", ")
+    assert actions[0].primitive not in allowed.split(", ") and actions[1].primitive in allowed.split(", ")
 
 
 class FirstChoiceBackend(ScriptedBackend):
     """Not a language model: answers a decision schema with its first primitive and the first
     value of every parameter, to drive many parts through the loop quickly."""
 
-    def __init__(self):
+    def __init__(self, first: str | None = None):
         super().__init__([], model="first-choice")
+        self.first = first
 
     def complete(self, messages, schema=None, *, max_tokens=0, seed=0):
         self.requests.append([dict(m) for m in messages])
+        self.schemas.append(schema)
+        if self.first is not None and len(self.requests) == 1:
+            return Completion(self.first, self.model_name, 0.0)
         branch = schema["anyOf"][0]["properties"]
-        params = {k: v["enum"][0] for k, v in branch["params"]["properties"].items()}
-        text = json.dumps({"reading": "r", "primitive": branch["primitive"]["const"], "params": params})
+        text = json.dumps({"primitive": branch["primitive"]["const"], "params": branch["params"]["enum"][0]})
         return Completion(text, self.model_name, 0.0)
 
 
@@ -386,7 +389,7 @@ def test_a_long_song_is_designed_in_parts_of_bounded_size(trio):
 
 
 def test_refine_keeps_every_version_and_a_failed_refinement_changes_nothing(song, trio):
-    session = design(song, trio, "calm", ScriptedBackend([GOOD]), protocol="actions").session
+    session = design(song, trio, "a quarter turn", ScriptedBackend([GOOD]), protocol="actions").session
     faster = answer(action(angle_deg=180))
     result = refine(session, "faster", ScriptedBackend([faster]))
     assert result.version == 1 and session.current.actions[0].params["angle_deg"] == 180
@@ -396,7 +399,7 @@ def test_refine_keeps_every_version_and_a_failed_refinement_changes_nothing(song
     assert len(sent.requests) == 4  # 1 + 3 corrections for a refinement
     assert session.current_index == 1 and len(session.versions) == 2
     prompt_text = sent.requests[0][1]["content"]
-    assert "Earlier requests: calm | faster" in prompt_text
+    assert "Earlier requests: a quarter turn | faster" in prompt_text
     assert '"angle_deg": 180' in prompt_text and prompt_text.endswith("Change it as asked: much faster")
     assert session.revert(0).actions[0].params["angle_deg"] == 90
     with pytest.raises(ChoreographyError, match="no version 5"):
@@ -416,12 +419,12 @@ def test_refining_waypoints_shows_the_current_rows_in_centimetres(song, trio):
 
 
 def test_session_round_trips_through_json(song, trio):
-    session = design(song, trio, "calm", ScriptedBackend([GOOD]), protocol="actions").session
+    session = design(song, trio, "a quarter turn", ScriptedBackend([GOOD]), protocol="actions").session
     refine(session, "faster", ScriptedBackend([answer(action(angle_deg=180))]))
     session.revert(0)
     loaded = DesignSession.from_json(session.to_json())
     assert loaded.to_dict() == session.to_dict()
-    assert loaded.current == session.current and loaded.requests == ["calm", "faster"]
+    assert loaded.current == session.current and loaded.requests == ["a quarter turn", "faster"]
 
 
 # -- backends without a server --------------------------------------------------------------

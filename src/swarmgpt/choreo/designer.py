@@ -19,15 +19,19 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from typing import Any, Callable, Literal
 
 import numpy as np
 
-from swarmgpt.choreo import feedback, prompt
+from swarmgpt.choreo import check, feedback, prompt
 from swarmgpt.choreo.backends import Backend, Message
-from swarmgpt.choreo.levels import decision_primitives, feasible_levels
-from swarmgpt.choreo.parts import MAX_PART_BEATS, Part, analysis_until, grid_step, plan_parts
+from swarmgpt.choreo.brief import Brief, Goal, make_brief
+from swarmgpt.choreo.levels import Option, decision_primitives, part_options
+from swarmgpt.choreo.measures import Measures, measure_reference, primitives_in, same_motion
+from swarmgpt.choreo.parts import (MAX_PART_BEATS, Part, analysis_until, grid_step, parts_of_actions,
+                                   plan_parts, split_part)
 from swarmgpt.choreo.schema import CM_PER_M, actions_schema, decision_schema, waypoints_schema
 from swarmgpt.config import SwarmConfig, config_from_dict
 from swarmgpt.errors import ChoreographyError
@@ -74,6 +78,7 @@ class Version:
     request: str
     attempts: tuple[Attempt, ...]
     seconds: float  # wall time of the whole design, s
+    brief: dict[str, Any] | None = None  # asked -> got per target (see DesignResult.brief)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -88,6 +93,11 @@ class DesignResult:
         attempts: every answer, in order.
         seconds: wall time, s.
         session: the session, which now holds this version as current.
+        brief: the brief report: ``request``, ``reading`` (what the project reads in the words
+            and the music), ``changed``, ``targets`` (name, scope, asked, got, ok and the
+            numbers), ``unchanged_parts``, ``notes``, ``parts``.
+        changed: False when a refinement changed nothing (then no version was added and
+            ``version`` is the current one).
     """
 
     choreography: Choreography
@@ -96,6 +106,8 @@ class DesignResult:
     attempts: tuple[Attempt, ...]
     seconds: float
     session: "DesignSession"
+    brief: dict[str, Any] = dataclasses.field(default_factory=dict)
+    changed: bool = True
 
     @property
     def corrections(self) -> int:
@@ -167,7 +179,8 @@ class DesignSession:
             "messages": list(self.messages),
             "versions": [{"request": v.request, "seconds": v.seconds,
                           "choreography": v.choreography.to_dict(),
-                          "attempts": [a.to_dict() for a in v.attempts]} for v in self.versions],
+                          "attempts": [a.to_dict() for a in v.attempts], "brief": v.brief}
+                         for v in self.versions],
             "current": self.current_index,
         }
 
@@ -186,7 +199,7 @@ class DesignSession:
         for v in data["versions"]:
             attempts = tuple(Attempt(**{**a, "problems": tuple(a["problems"])}) for a in v["attempts"])
             choreography = parse_choreography(v["choreography"], analysis, config)
-            session.versions.append(Version(choreography, v["request"], attempts, v["seconds"]))
+            session.versions.append(Version(choreography, v["request"], attempts, v["seconds"], v.get("brief")))
         session.current_index = data["current"]
         return session
 
@@ -254,8 +267,7 @@ class _Composer:
         with_example = [n for n in self.names if REGISTRY[n].example]
         if self.kind == "decision":
             name = with_example[0]
-            return {"reading": "calm, major; one slow wide turn", "primitive": name,
-                    "params": dict(REGISTRY[name].example)}
+            return {"primitive": name, "params": dict(REGISTRY[name].resolve(REGISTRY[name].example))}
         formation = next(n for n in with_example if REGISTRY[n].kind == "formation")
         motion = next(n for n in with_example if REGISTRY[n].kind == "motion" and REGISTRY[n].drone_count is None)
         hold = next(n for n in self.names if REGISTRY[n].kind == "hold")
@@ -266,24 +278,30 @@ class _Composer:
              "params": dict(REGISTRY[motion].example)},
             {"primitive": hold, "drones": "all", "start_beat": 8, "end_beat": 12, "params": {}}]}
 
-    def allowed(self, part: Part, start: np.ndarray, recent: Sequence[str]) -> dict[str, dict[str, list]]:
-        """Decision protocol: the primitives this part may pick (not those of the last
-        :data:`VARIETY_WINDOW` parts) with their flyable parameter values."""
-        duration = float(self.analysis.beat_times[part.end_beat] - self.analysis.beat_times[part.start_beat])
-        levels = {}
-        for name in self.names:
-            if name in recent[-VARIETY_WINDOW:]:
-                continue
-            found = feasible_levels(REGISTRY[name], start, duration, self.config)
-            if found is not None:
-                levels[name] = found
-        return levels or {n: {} for n in self.names if REGISTRY[n].kind == "hold"}
+    def duration(self, part: Part) -> float:
+        return float(self.analysis.beat_times[part.end_beat] - self.analysis.beat_times[part.start_beat])
+
+    def options(self, part: Part, start: np.ndarray, goal: Goal, before: Measures | None,
+                want: tuple[str, ...], recent: Sequence[str], old_end: np.ndarray | None,
+                allowed: set[str] | None) -> tuple[dict[str, list[dict[str, Any]]], list[Option], bool]:
+        """Decision protocol: the options offered for this part (flyable, within its goal where
+        any is), as {primitive: [parameter sets]}; the options themselves; and whether they meet
+        the goal."""
+        found = part_options(REGISTRY, self.names, start, self.duration(part), self.config)
+        kinds = {name: REGISTRY[name].kind for name in self.names}
+        offered, fits = check.choose(found, kinds, goal, before, self.config.limits.v_max, want,
+                                     recent[-VARIETY_WINDOW:], old_end, allowed,
+                                     self.config.arena.hi - self.config.arena.lo)
+        menu: dict[str, list[dict[str, Any]]] = {}
+        for option in offered:
+            menu.setdefault(option.primitive, []).append(option.params)
+        return menu or {n: [{}] for n in self.names if REGISTRY[n].kind == "hold"}, offered, fits
 
     def schema(self, part: Part, levels: Mapping[str, Any]) -> tuple[dict[str, Any], int]:
         """The answer schema of ``part`` and a token budget for the answer."""
         n = self.config.n_drones
         if self.kind == "decision":
-            return decision_schema(levels), _ANSWER_OVERHEAD + 140
+            return decision_schema(levels), _ANSWER_OVERHEAD + 60
         if self.kind == "actions":
             return (actions_schema(REGISTRY, n, part.grid),
                     _ANSWER_OVERHEAD + _TOKENS_PER_ACTION * max(4, len(part.grid)))
@@ -348,26 +366,36 @@ def _seed(session: DesignSession, version: int, part: int, attempt: int) -> int:
 
 @dataclasses.dataclass
 class _PartOutcome:
-    """What asking for one part gave: the accepted answer, or the last problems."""
+    """What asking for one part gave: the accepted answer, or the last problems.
+
+    ``missed``: what the accepted answer still misses of the brief (when the corrections ran
+    out on the brief alone: the design stands, and the report says ✗)."""
 
     problems: list[str]
     data: Any = None
     items: list[dict[str, Any]] = dataclasses.field(default_factory=list)
     reference: Reference | None = None
+    missed: list[str] = dataclasses.field(default_factory=list)
+
+
+#: ``verify(reference, items)``: what an answer that validated misses of the brief.
+Verifier = Callable[[Reference, list[dict[str, Any]]], list[str]]
 
 
 def _ask_part(composer: _Composer, backend: Backend, conversation: list[Message], part: Part,
-              levels: dict[str, dict[str, list]], accepted: list[dict[str, Any]],
+              levels: dict[str, list[dict[str, Any]]], accepted: list[dict[str, Any]],
               version: int, max_corrections: int, attempts: list[Attempt],
-              on_attempt: Callable[[Attempt], None]) -> _PartOutcome:
-    """Ask for one part until an answer validates or the corrections run out; every answer
-    and correction is appended to ``conversation`` and ``attempts``.
+              on_attempt: Callable[[Attempt], None], verify: Verifier | None = None) -> _PartOutcome:
+    """Ask for one part until an answer validates and meets the brief, or the corrections run
+    out; every answer and correction is appended to ``conversation`` and ``attempts``.
 
     In the decision protocol a primitive whose answer failed is not offered again for this
-    part: a small model tends to repeat itself, and its values passed one at a time but not
-    together (too fast, say), so the grammar steers it to another choice.
+    part: a small model tends to repeat itself, so the grammar steers it to another choice.
+    An answer that validates but misses the brief goes back like any problem; when the
+    corrections run out, the best valid answer (fewest misses) stands and its misses are kept.
     """
     outcome = _PartOutcome([])
+    best: _PartOutcome | None = None
     levels = dict(levels)
     for attempt in range(max_corrections + 1):
         schema, max_tokens = composer.schema(part, levels)
@@ -384,6 +412,11 @@ def _ask_part(composer: _Composer, backend: Backend, conversation: list[Message]
             outcome.items, outcome.problems = composer.items(outcome.data, part)
         if not outcome.problems:
             outcome.reference, outcome.problems = composer.validate(accepted + outcome.items, part)
+        if not outcome.problems and verify is not None:
+            outcome.missed = verify(outcome.reference, outcome.items)
+            if best is None or len(outcome.missed) < len(best.missed):
+                best = outcome
+            outcome = dataclasses.replace(outcome, problems=list(outcome.missed))
         attempts.append(Attempt(version, part.index, answer.text, tuple(outcome.problems),
                                 answer.seconds, answer.model, answer.truncated))
         on_attempt(attempts[-1])
@@ -399,58 +432,194 @@ def _ask_part(composer: _Composer, backend: Backend, conversation: list[Message]
             del levels[failed]
             note = f"Pick another primitive than {failed}: one of {', '.join(levels)}."
         conversation.append({"role": "user", "content": prompt.correction_prompt(outcome.problems, note)})
+    if outcome.problems and best is not None:
+        return dataclasses.replace(best, problems=[])
     return outcome
+
+
+def _end_of(reference: Reference, beat_times: np.ndarray, beat: int) -> np.ndarray:
+    """Positions at a beat, shape (n, 3), m."""
+    return reference.pos[:, int(np.argmin(np.abs(reference.t - beat_times[beat])))]
+
+
+def _pieces(parts: Sequence[Part], brief: Brief, kind: str, refining: bool) -> list[tuple[int, Part, tuple[str, ...]]]:
+    """(part number, piece, primitives it should use) in order: a decision part that names
+    several motions is cut into one piece per motion."""
+    plan = []
+    for k, part in enumerate(parts):
+        goal = brief.goals[k]
+        wants = goal.want if goal.in_scope or not refining else ()
+        if kind == "decision" and len(wants) > 1:
+            for j, piece in enumerate(split_part(part, len(wants))):
+                plan.append((k, piece, wants[j]))
+        else:
+            plan.append((k, part, wants[0] if wants else ()))
+    return [(k, dataclasses.replace(piece, index=i), want) for i, (k, piece, want) in enumerate(plan)]
+
+
+def _variety_menu(brief: Brief, k: int, names: Sequence[str], before_used: Sequence[list[str]] | None,
+                  chosen: dict[int, list[str]]) -> set[str] | None:
+    """The primitives part ``k`` may use when the brief asks more/less variety there."""
+    direction = dict(brief.goals[k].changes).get("variety", 0)
+    if not direction or before_used is None:
+        return None
+    scope = [j for j, g in enumerate(brief.goals) if dict(g.changes).get("variety", 0) == direction]
+    if direction > 0:
+        used = {p for j in scope for p in before_used[j]} | {p for j in scope for p in chosen.get(j, [])}
+        return set(names) - used
+    counts = Counter(p for j in scope for p in before_used[j])
+    return {counts.most_common(1)[0][0]} if counts else None
 
 
 def _compose(session: DesignSession, request: str, backend: Backend, max_corrections: int,
              refining: bool, on_attempt: AttemptObserver | None = None) -> DesignResult:
-    """Design every part in turn, then validate the merged choreography of the whole song."""
+    """Read the brief, design every part in turn against it (keeping the parts a refinement's
+    words do not name), validate the merged choreography of the whole song and report asked →
+    got per target."""
     started = time.perf_counter()
     composer = _Composer(session)
+    analysis, config = session.analysis, session.config
+    times = analysis.beat_times
     version = len(session.versions)
     current = session.current if refining else None
     history = session.requests if refining else []
+    parts = composer.parts
+    if current is not None and composer.kind == "decision":
+        parts = parts_of_actions(analysis, current.actions) or parts
+    spans = [(p.start_beat, p.end_beat) for p in parts]
+    labels = [p.label for p in parts]
+    brief = make_brief(request, analysis, spans, labels, config.limits.v_max, refining,
+                       float(config.arena.hi[2]))
+    before_reference = render(current, analysis, config) if current is not None else None
+    before_used = [primitives_in(current, a, b) for a, b in spans] if current is not None else None
+    if refining and not brief.targets:
+        report = _report(brief, analysis, config, labels, current, before_reference, before_reference,
+                         before_used, changed=False)
+        return DesignResult(current, session.current_index, (), (), time.perf_counter() - started,
+                            session, report, changed=False)
+
     system: Message = {"role": "system", "content": composer.system}
     messages: list[Message] = [system]
     attempts: list[Attempt] = []
     accepted: list[dict[str, Any]] = []
-    readings: list[str] = []
     recent: list[str] = []
-    positions = np.asarray(session.config.positions, dtype=float)
-    n_parts = len(composer.parts)
+    chosen: dict[int, list[str]] = {}
+    positions = np.asarray(config.positions, dtype=float)
+    plan = _pieces(parts, brief, composer.kind, refining)
+    n_parts = len(plan)
+    v_max = config.limits.v_max
 
     def observe(attempt: Attempt) -> None:
         if on_attempt is not None:
             on_attempt(attempt, n_parts)
 
-    for part in composer.parts:
-        levels = composer.allowed(part, positions, recent) if composer.kind == "decision" else {}
+    for k, piece, want in plan:
+        goal = brief.goals[k]
+        span = (piece.start_beat, piece.end_beat)
+        where = f"at beats {span[0]}-{span[1]}"
+        before = (measure_reference(before_reference, times, [span])[0]
+                  if before_reference is not None else None)
+        if refining and not goal.in_scope:
+            kept = [a.to_dict() for a in current.actions if span[0] <= a.start_beat and a.end_beat <= span[1]]
+            reference, problems = composer.validate(accepted + kept, piece) if kept else (None, ["empty"])
+            if not problems:
+                accepted += kept
+                recent += [a["primitive"] for a in kept]
+                positions = composer.end_positions(reference, piece)
+                continue
+        levels: dict[str, list[dict[str, Any]]] = {}
+        fits = True
+        if composer.kind == "decision":
+            old_end = _end_of(before_reference, times, span[1]) if before_reference is not None else None
+            menu_of = _variety_menu(brief, k, composer.names, before_used, chosen)
+            levels, _, fits = composer.options(piece, positions, goal, before, want,
+                                               [] if menu_of and len(menu_of) == 1 else recent, old_end, menu_of)
+
+        def verify(reference: Reference, items: list[dict[str, Any]]) -> list[str]:
+            measured = measure_reference(reference, times, [span])[0]
+            used = [item.get("primitive", "") for item in items]
+            primitive = next((p for p in used if p in want), used[0] if used else "")
+            kind = REGISTRY[primitive].kind if primitive in REGISTRY else "motion"
+            return check.goal_problems(goal, kind, primitive, measured, before, v_max, want, where)
+
         ask = prompt.part_prompt(
-            session.analysis, session.config, part, n_parts, positions, request, composer.kind, history,
-            current=composer.current_of(part, current) if current is not None else None,
-            allowed=list(levels) if composer.kind == "decision" else None)
+            analysis, config, piece, n_parts, positions, request, composer.kind, history,
+            current=composer.current_of(piece, current) if current is not None else None,
+            allowed=list(levels) if composer.kind == "decision" else None,
+            brief=_brief_line(goal, want, before, v_max, refining))
         conversation: list[Message] = [system, {"role": "user", "content": ask}]
-        outcome = _ask_part(composer, backend, conversation, part, levels, accepted, version,
-                            max_corrections, attempts, observe)
+        outcome = _ask_part(composer, backend, conversation, piece, levels, accepted, version,
+                            max_corrections, attempts, observe, verify if fits else None)
         messages.extend(conversation[1:])
         if outcome.problems:
             session.messages.extend(messages)  # the failed exchange stays in the conversation
             raise DesignFailed(
-                outcome.problems, f"design of part {part.index + 1}/{n_parts} (beats "
-                f"{part.start_beat}-{part.end_beat}) after {max_corrections + 1} answer(s)",
+                outcome.problems, f"design of part {piece.index + 1}/{n_parts} (beats "
+                f"{piece.start_beat}-{piece.end_beat}) after {max_corrections + 1} answer(s)",
                 attempts, time.perf_counter() - started)
         accepted += outcome.items
-        readings.append(str(outcome.data.get("reading", "")).strip())
-        if composer.kind == "decision":
-            recent.append(outcome.data["primitive"])
-        positions = composer.end_positions(outcome.reference, part)
+        used = [item.get("primitive", "") for item in outcome.items]
+        recent += used
+        chosen.setdefault(k, []).extend(used)
+        positions = composer.end_positions(outcome.reference, piece)
 
     key = "waypoints" if composer.kind == "waypoints" else "actions"
-    reading = " | ".join(f"part {k + 1}: {r}" for k, r in enumerate(readings) if r)
-    final = parse_choreography({"modality": session.modality, "reading": reading, key: accepted},
-                               session.analysis, session.config)
+    final = parse_choreography({"modality": session.modality, "reading": check.describe(brief, analysis, labels),
+                                key: accepted}, analysis, config)
+    changed = current is None or final.to_dict() | {"reading": ""} != current.to_dict() | {"reading": ""}
+    after_reference = render(final, analysis, config)
+    report = _report(brief, analysis, config, labels, final, before_reference, after_reference, before_used,
+                     changed=changed)
     seconds = time.perf_counter() - started
     session.messages.extend(messages)
-    session.versions.append(Version(final, request, tuple(attempts), seconds))
+    if not changed:
+        return DesignResult(current, session.current_index, tuple(messages), tuple(attempts), seconds,
+                            session, report, changed=False)
+    session.versions.append(Version(final, request, tuple(attempts), seconds, report))
     session.current_index = version
-    return DesignResult(final, version, tuple(messages), tuple(attempts), seconds, session)
+    return DesignResult(final, version, tuple(messages), tuple(attempts), seconds, session, report)
+
+
+def _brief_line(goal: Goal, want: tuple[str, ...], before: Measures | None, v_max: float, refining: bool) -> str:
+    """What the brief asks of one part, for the model."""
+    from swarmgpt.choreo.brief import CHANGE_WORDS, speed_band
+
+    bits = []
+    if not refining:
+        lo, hi = speed_band(goal.energy, v_max)
+        bits.append(f"{check.level_name(goal.energy)} energy"
+                    f" ({'asked' if goal.energy_words else 'from the music'}), mean speed {lo:.2f}-{hi:.2f} m/s")
+    bits += [CHANGE_WORDS[m][0 if d > 0 else 1] + " than now" for m, d in goal.changes]
+    if want:
+        bits.append("use " + " or ".join(want))
+    if goal.avoid:
+        bits.append("no " + ", ".join(sorted(goal.avoid)))
+    return "; ".join(bits)
+
+
+def _report(brief: Brief, analysis: MusicAnalysis, config: SwarmConfig, labels: Sequence[str],
+            choreography: Choreography, before_reference: Reference | None, after_reference: Reference,
+            before_used: Sequence[list[str]] | None, changed: bool) -> dict[str, Any]:
+    """The brief report saved with a version (``brief.json``): asked → got per target."""
+    times = analysis.beat_times
+    spans = list(brief.spans)
+    after = measure_reference(after_reference, times, spans)
+    before = measure_reference(before_reference, times, spans) if before_reference is not None else None
+    used = [primitives_in(choreography, a, b) for a, b in spans]
+    seconds = np.array([times[b] - times[a] for a, b in spans])
+    targets = check.target_lines(brief, seconds, after, used, before, before_used, config.limits.v_max)
+    unchanged = []
+    if brief.refining and before_reference is not None:
+        for k, goal in enumerate(brief.goals):
+            if not goal.in_scope:
+                unchanged.append({"part": k, "beats": f"{spans[k][0]}-{spans[k][1]}",
+                                  "identical": same_motion(before_reference, after_reference, times, spans[k])})
+    return {
+        "request": brief.request, "reading": check.describe(brief, analysis, labels), "changed": bool(changed),
+        "readable": brief.reading.readable, "notes": list(brief.notes), "targets": targets,
+        "unchanged_parts": unchanged,
+        "parts": [{"part": k, "beats": f"{a}-{b}", "label": labels[k], "music_energy": round(float(brief.music_energy[k]), 3),
+                   "energy": round(brief.goals[k].energy, 3), "primitives": used[k], "measures": after[k].to_dict(),
+                   **({"before": before[k].to_dict()} if before is not None else {})}
+                  for k, (a, b) in enumerate(spans)],
+    }

@@ -1,29 +1,39 @@
-"""The values a decision answer may give each parameter: a few candidates per parameter, kept
-only when they are flyable from where the drones are.
+"""The options a decision answer may choose from: primitives with all their parameter values,
+kept only when they fly from where the drones are, each with its measured effect.
 
 A 135M-parameter model cannot reason about metres per second; under a grammar it can still pick
-well among values that all fly. Each candidate is tried with the primitive's other parameters at
-their example values, from the drones' current positions over the part's duration; it stays when
-the implied peak speed and acceleration are within the limits and the path stays in the room.
-Combinations can still fail; those go back to the model as problems like any other.
+well among options that all fly and all satisfy the brief. Each primitive is tried at its
+example values and with one parameter at a time moved over its candidates, from the drones'
+current positions over the part's duration; an option stays when its peak speed and
+acceleration are within the limits and its path stays in the room. Its measures
+(:mod:`swarmgpt.choreo.measures`) let the designer offer only what the brief asks.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import dataclasses
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
+from swarmgpt.choreo.measures import Measures, measure
 from swarmgpt.config import SwarmConfig
 from swarmgpt.motion import PrimitiveFailure
 
 #: Evenly spaced candidates over a parameter's range, besides multiples of its example value.
 SPREAD = 7
 EXAMPLE_FACTORS = (0.5, 1.0, 1.5, 2.0)
-MAX_LEVELS = 6
 #: A motion whose drones all stay slower than this does not move, m/s.
 STILL = 1e-3
+#: Options are sampled this often (Hz), with at least / at most this many samples.
+OPTION_SAMPLE_RATE = 8.0
+MIN_OPTION_SAMPLES, MAX_OPTION_SAMPLES = 33, 129
+#: Share of the speed and acceleration limits an option keeps free (the coarse sampling can
+#: miss a peak by about this much; the validator checks the chosen option at 100 Hz).
+LIMIT_MARGIN = 0.03
+#: Shares of the parameter ranges tried with every numeric parameter at once (see _scaled).
+SCALED = (0.25, 0.4, 0.55, 0.7, 0.85)
 
 
 def decision_primitives(registry: Mapping[str, Any]) -> list[str]:
@@ -61,47 +71,93 @@ def candidates(param: Any, example: Any) -> list[Any]:
     return sorted({_round(param, min(hi, max(lo, v))) for v in values})
 
 
-def _flies(primitive: Any, values: Mapping[str, Any], start: np.ndarray, duration: float,
-           config: SwarmConfig) -> bool:
-    """Whether these values fly (limits, room); a motion must also move (a turn of 0 degrees
-    is a hold under another name)."""
+def _scaled(primitive: Any, base: Mapping[str, Any], share: float) -> dict[str, Any]:
+    """Every numeric parameter at ``share`` of the way from its smallest magnitude to its
+    largest (signed ranges: towards the positive end): the big-and-fast corner of the
+    parameter space that one-at-a-time variations never reach."""
+    values = dict(base)
+    for param in primitive.params:
+        if param.kind not in ("int", "float") or param.arena_axis:
+            continue
+        lo = 0.0 if param.minimum < 0 < param.maximum else float(param.minimum)
+        values[param.name] = _round(param, lo + share * (float(param.maximum) - lo))
+    return values
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Option:
+    """One flyable choice for a part: a primitive with all its parameter values, and what it
+    does from the part's start (measured on its path).
+
+    Attributes:
+        measures: :class:`~swarmgpt.choreo.measures.Measures` of the path.
+        end: where the drones are when it ends, shape (n, 3), m.
+    """
+
+    primitive: str
+    params: dict[str, Any]
+    measures: Measures
+    end: np.ndarray
+
+
+def _samples(duration: float) -> int:
+    return int(np.clip(np.ceil(duration * OPTION_SAMPLE_RATE), MIN_OPTION_SAMPLES, MAX_OPTION_SAMPLES))
+
+
+def evaluate(primitive: Any, values: Mapping[str, Any], start: np.ndarray, duration: float,
+             config: SwarmConfig) -> Option | None:
+    """The option of these values, or None when they do not fly (limits with
+    :data:`LIMIT_MARGIN` to spare, room) or a motion does not move.
+
+    Sampled at :data:`OPTION_SAMPLE_RATE`, not at the validator's 100 Hz: the cost stays the same
+    for every swarm size per sample, and the validator still checks the chosen one densely.
+    """
     try:
-        limits = primitive.implied_limits(start, duration, values, config)
+        path = primitive.plan(start, duration, values, config)
     except PrimitiveFailure:
-        return False
-    if primitive.kind == "motion" and limits.peak_speed.max() < STILL:
-        return False
-    return bool(np.all(limits.peak_speed <= config.limits.v_max)
-                and np.all(limits.peak_acceleration <= config.limits.a_max)
-                and np.all(limits.low >= config.arena.lo) and np.all(limits.high <= config.arena.hi))
+        return None
+    # One evaluation and differences between samples (not the path's central differences,
+    # three evaluations): a screen, the validator checks the chosen option exactly.
+    t = np.linspace(0.0, duration, _samples(duration))
+    pos = path.position(t)
+    vel = np.gradient(pos, t, axis=1)
+    acc = np.gradient(vel, t, axis=1)
+    speed = np.linalg.norm(vel, axis=-1)
+    if primitive.kind == "motion" and speed.max() < STILL:
+        return None
+    # The room the choreography may use: with take-off and landing, the arena with its floor
+    # raised by a clearance (``flight_arena``); configs before that have only ``arena``.
+    room = getattr(config, "flight_arena", config.arena)
+    lo, hi = room.lo, room.hi
+    flies = (speed.max() <= config.limits.v_max * (1 - LIMIT_MARGIN)
+             and np.linalg.norm(acc, axis=-1).max() <= config.limits.a_max * (1 - LIMIT_MARGIN)
+             and np.all(pos.min(axis=(0, 1)) >= lo) and np.all(pos.max(axis=(0, 1)) <= hi))
+    if not flies:
+        return None
+    return Option(primitive.name, dict(values), measure(pos, vel), pos[:, -1])
 
 
-def _thin(values: list[Any], keep: int) -> list[Any]:
-    if len(values) <= keep:
-        return values
-    picks = np.unique(np.linspace(0, len(values) - 1, keep).round().astype(int))
-    return [values[i] for i in picks]
-
-
-def feasible_levels(primitive: Any, start: np.ndarray, duration: float,
-                    config: SwarmConfig) -> dict[str, list[Any]] | None:
-    """Per parameter, the values that fly when the others keep their example values.
+def part_options(registry: Mapping[str, Any], names: Sequence[str], start: np.ndarray,
+                 duration: float, config: SwarmConfig) -> list[Option]:
+    """Every flyable option of the primitives ``names`` for a part: each primitive at its
+    example values, and with one parameter at a time moved to each of its candidates.
 
     Args:
         start: the drones' positions at the part's start, shape (n, 3), m.
         duration: the part's length, s.
-
-    Returns:
-        {parameter name: values}, or None when some parameter has no flyable value.
     """
-    base = _base_values(primitive)
-    if not _flies(primitive, base, start, duration, config) and not primitive.params:
-        return None
-    levels: dict[str, list[Any]] = {}
-    for param in primitive.params:
-        ok = [v for v in candidates(param, base[param.name])
-              if _flies(primitive, {**base, param.name: v}, start, duration, config)]
-        if not ok:
-            return None
-        levels[param.name] = _thin(ok, MAX_LEVELS) if param.kind in ("int", "float") else ok
-    return levels
+    out = []
+    for name in names:
+        primitive = registry[name]
+        base = _base_values(primitive)
+        tried: list[dict[str, Any]] = []
+        singles = [{**base, p.name: v} for p in primitive.params
+                   for v in candidates(p, base[p.name]) if v != base[p.name]]
+        for values in [base, *singles, *(_scaled(primitive, base, q) for q in SCALED)]:
+            if values in tried:
+                continue
+            tried.append(values)
+            option = evaluate(primitive, values, start, duration, config)
+            if option is not None:
+                out.append(option)
+    return out

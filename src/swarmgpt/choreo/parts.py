@@ -101,3 +101,32 @@ def analysis_until(analysis: MusicAnalysis, last_beat: int) -> MusicAnalysis:
         beat_times=analysis.beat_times[:keep], beat_novelty=analysis.beat_novelty[:keep],
         beat_dbfs=analysis.beat_dbfs[:keep], beat_chords=analysis.beat_chords[:keep],
         sections=sections)
+
+
+def split_part(part: Part, pieces: int) -> tuple[Part, ...]:
+    """``part`` cut into up to ``pieces`` near-equal runs of its grid (each at least one grid
+    step), in order; the pieces keep the part's index, section and label."""
+    steps = len(part.grid) - 1
+    pieces = max(1, min(pieces, steps))
+    cuts = [part.grid[int(round(steps * k / pieces))] for k in range(pieces + 1)]
+    return tuple(dataclasses.replace(part, start_beat=a, end_beat=b,
+                                     grid=tuple(g for g in part.grid if a <= g <= b))
+                 for a, b in zip(cuts[:-1], cuts[1:]) if b > a)
+
+
+def parts_of_actions(analysis: MusicAnalysis, actions, every: int | None = None) -> tuple[Part, ...] | None:
+    """The parts of a design made one action per part for the whole swarm (the decision
+    protocol): one part per action, so a refinement can keep a part's action as it is. None
+    when the design is not like that (actions on some drones, overlaps, gaps)."""
+    every = every or grid_step(analysis.beat_times)
+    ordered = sorted(actions, key=lambda a: a.start_beat)
+    if not ordered or any(a.drones != "all" for a in ordered) or ordered[0].start_beat != 0:
+        return None
+    if any(b.start_beat != a.end_beat for a, b in zip(ordered, ordered[1:])):
+        return None
+    parts = []
+    for k, action in enumerate(ordered):
+        section = _section_at(analysis, action.start_beat)
+        grid = tuple(sorted({*range(action.start_beat, action.end_beat, every), action.end_beat}))
+        parts.append(Part(k, section.index, section.label, action.start_beat, action.end_beat, grid))
+    return tuple(parts)

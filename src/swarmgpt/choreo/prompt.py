@@ -129,8 +129,8 @@ def rules(protocol: AnswerKind) -> str:
         lines.append("- Every drone has exactly one action at every beat of the part; use a "
                      "'hold' kind of primitive to stay still. Drones are 'all' or a list of numbers.")
     if protocol == "decision":
-        lines.append("- Pick one primitive for the whole part, and a value for each parameter "
-                     "from its list. A part must not repeat the primitives of the two parts before it.")
+        lines.append("- Pick one primitive for the whole part and one of its listed parameter sets; "
+                     "every listed choice flies and fits what was asked.")
     if protocol == "waypoints":
         lines.append("- Give every drone's [x, y, z] in whole centimetres at every listed beat.")
     lines.append("- Match the music: calm, quiet parts slow and small; loud, novel parts big and fast.")
@@ -149,8 +149,8 @@ def limits(config: SwarmConfig, analysis: MusicAnalysis, every: int) -> str:
 
 
 TASK = ("You are the choreographer of a drone light show. Drones dance to a song. You design "
-        "the motion one part of the song at a time and answer in JSON. First write a short "
-        "reading: the mood, whether it sounds major or minor, and your plan. Then the motion.")
+        "the motion one part of the song at a time and answer in JSON.")
+READING = "First write a short reading: the mood, whether it sounds major or minor, and your plan. Then the motion."
 
 
 def system_prompt(registry: Mapping[str, Any], protocol: AnswerKind, example: dict[str, Any],
@@ -158,7 +158,7 @@ def system_prompt(registry: Mapping[str, Any], protocol: AnswerKind, example: di
     """The message shared by every part of every song: task, rules, catalogue (all primitives
     or ``names``), worked example. It holds nothing song- or swarm-specific, so a local model
     evaluates it once per process and reuses its cache."""
-    sections = [TASK, "Rules:\n" + rules(protocol)]
+    sections = [TASK if protocol == "decision" else f"{TASK} {READING}", "Rules:\n" + rules(protocol)]
     if protocol != "waypoints":
         # A decision's values come from lists in its schema; ranges would only cost tokens.
         sections.append("Motion primitives (name (kind): meaning; parameters):\n"
@@ -169,7 +169,8 @@ def system_prompt(registry: Mapping[str, Any], protocol: AnswerKind, example: di
 
 def part_prompt(analysis: MusicAnalysis, config: SwarmConfig, part: Part, n_parts: int,
                 positions: np.ndarray, request: str, protocol: AnswerKind, history: Sequence[str] = (),
-                current: str | None = None, allowed: Sequence[str] | None = None) -> str:
+                current: str | None = None, allowed: Sequence[str] | None = None,
+                brief: str = "") -> str:
     """The user message of one part.
 
     Args:
@@ -177,9 +178,16 @@ def part_prompt(analysis: MusicAnalysis, config: SwarmConfig, part: Part, n_part
         history: the user's earlier requests, oldest first (for refinements).
         current: the part's current design as JSON (for refinements).
         allowed: the primitives a decision may pick for this part.
+        brief: what the brief asks of this part (:mod:`swarmgpt.choreo.brief`), in words.
     """
     times = analysis.beat_times
     every = part.grid[1] - part.grid[0] if len(part.grid) > 1 else 1
+    if protocol == "decision":
+        # Every listed option already flies and fits the brief: the model needs the part's
+        # music and the wishes, not the whole song (a shorter prompt is most of the speed of a
+        # small local model).
+        return "\n".join(_decision_lines(analysis, part, n_parts, positions, request, history, current,
+                                          allowed, brief))
     lines = [song_overview(analysis), limits(config, analysis, every), "",
              f"Part {part.index + 1} of {n_parts}: section {part.label}{part.section}, beats "
              f"{part.start_beat} to {part.end_beat} ({_number(times[part.start_beat], 1)}-"
@@ -194,6 +202,8 @@ def part_prompt(analysis: MusicAnalysis, config: SwarmConfig, part: Part, n_part
         lines.append(f"Answer actions covering beats {part.start_beat} to {part.end_beat}.")
     if allowed is not None:
         lines.append("Primitives allowed in this part: " + ", ".join(allowed) + ".")
+    if brief:
+        lines.append(f"This part must be: {brief}.")
     if history:
         lines.append("Earlier requests: " + " | ".join(history))
     if current is not None:
@@ -202,6 +212,33 @@ def part_prompt(analysis: MusicAnalysis, config: SwarmConfig, part: Part, n_part
     else:
         lines.append(f"The audience asked for: {request}")
     return "\n".join(lines)
+
+
+def _decision_lines(analysis: MusicAnalysis, part: Part, n_parts: int, positions: np.ndarray, request: str,
+                    history: Sequence[str], current: str | None, allowed: Sequence[str] | None,
+                    brief: str) -> list[str]:
+    times = analysis.beat_times
+    beats = slice(part.start_beat, part.end_beat + 1)
+    power = np.power(10.0, analysis.beat_dbfs[beats] / 10.0).mean()
+    lines = [f"Song: {_number(analysis.duration, 1)} s, tempo {_number(analysis.tempo_bpm, 1)} BPM.",
+             f"Part {part.index + 1} of {n_parts}: section {part.label}{part.section}, beats "
+             f"{part.start_beat} to {part.end_beat} ({_number(times[part.start_beat], 1)}-"
+             f"{_number(times[part.end_beat], 1)} s), loudness {_number(10 * np.log10(max(power, 1e-12)), 1)} dBFS, "
+             f"novelty {_number(float(analysis.beat_novelty[beats].mean()))}, chords "
+             f"{chord_reading(analysis.beat_chords[beats])}.",
+             "The drones at beat " + str(part.start_beat) + ": " + swarm_state(positions, "decision")]
+    if allowed is not None:
+        lines.append("Primitives allowed in this part: " + ", ".join(allowed) + ".")
+    if brief:
+        lines.append(f"This part must be: {brief}.")
+    if history:
+        lines.append("Earlier requests: " + " | ".join(history))
+    if current is not None:
+        lines.append("Current design of this part: " + current)
+        lines.append(f"Change it as asked: {request}")
+    else:
+        lines.append(f"The audience asked for: {request}")
+    return lines
 
 
 def _table_beats(analysis: MusicAnalysis, part: Part, protocol: AnswerKind) -> Sequence[int]:

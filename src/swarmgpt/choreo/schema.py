@@ -6,11 +6,12 @@ shapes, each for one part of the song (a run of beats):
 
 * **actions** — a list of primitive actions, a union keyed on the primitive's name, each branch
   with its own ``params`` object and ranges (for capable models);
-* **decision** — one primitive for the whole part with every parameter picked from a short list
-  of values (for small models: the grammar leaves nothing but musical choices to get wrong);
+* **decision** — one primitive for the whole part with one of a few listed parameter sets, each
+  flyable and within the brief (for small models: the grammar leaves nothing to get wrong);
 * **waypoints** — one ``[x, y, z]`` per drone at each listed beat, in integer centimetres.
 
-Every answer starts with a short ``reading`` (mood, major/minor, plan) before the motion.
+Actions and waypoint answers start with a short ``reading`` (mood, major/minor, plan) before the
+motion; a decision does not (its reading is written by the project from the brief and the music).
 
 The model-facing unit of waypoints is the centimetre (integers: fewer tokens, no rounding
 noise); :data:`CM_PER_M` converts at this boundary. Primitive parameters keep the units their
@@ -93,20 +94,19 @@ def actions_schema(registry: Registry, n_drones: int, beats: Sequence[int],
     }, ("reading", "actions"))
 
 
-def decision_schema(levels: Mapping[str, Mapping[str, Sequence[Any]]]) -> dict[str, Any]:
-    """An answer choosing one primitive for a whole part, each parameter from a short list.
+def decision_schema(options: Mapping[str, Sequence[Mapping[str, Any]]]) -> dict[str, Any]:
+    """An answer choosing one primitive for a whole part, with one of its listed parameter sets.
 
     Args:
-        levels: {primitive name: {parameter name: allowed values}} (see
-            :func:`swarmgpt.choreo.levels.feasible_levels`).
+        options: {primitive name: [parameter values, ...]}, every set flyable and within the
+            brief (see :func:`swarmgpt.choreo.levels.part_options`).
     """
     branches = []
-    for name, params in levels.items():
+    for name, sets in options.items():
         branches.append(_params_object({
-            "reading": _reading(),
             "primitive": {"const": name},
-            "params": _params_object({k: {"enum": list(v)} for k, v in params.items()}, params),
-        }, ("reading", "primitive", "params")))
+            "params": {"enum": [dict(v) for v in sets]},
+        }, ("primitive", "params")))
     return {"anyOf": branches}
 
 

@@ -1,0 +1,177 @@
+"""The brief (words -> measurable targets), the design measures, the music's default energy,
+and the design loop checked against them."""
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarmgpt.choreo import design, refine
+from swarmgpt.choreo.backends import Completion, ScriptedBackend
+from swarmgpt.choreo.brief import holds, make_brief, read_request, resolve_scope, ScopeSpec
+from swarmgpt.choreo.measures import measure, measure_reference, rank_correlation
+from swarmgpt.config import config_from_dict, load_config
+from swarmgpt.motion import REGISTRY, render
+from swarmgpt.music.energy import span_energy
+from swarmgpt.music.types import Section, analysis_from_beats
+
+PARAPHRASES = json.loads((Path(__file__).parent / "data" / "paraphrases.json").read_text())
+
+
+def held_out(family: str) -> list:
+    every = PARAPHRASES["held_out_every"]
+    return [p for k, p in enumerate(PARAPHRASES["families"][family]["phrases"]) if k % every == every - 1]
+
+
+def hit(family: str, item) -> bool:
+    expect = PARAPHRASES["families"][family]["expect"]
+    if isinstance(item, str):
+        return holds(read_request(item), expect["kind"], expect.get("measure", ""), expect.get("direction", 0))
+    if family in ("named_motion", "avoid_motion"):
+        text, primitive, scope = item
+        return holds(read_request(text), expect["kind"], primitive=primitive, scope=scope)
+    if family == "scope":
+        text, scope = item
+        return holds(read_request(text), "change", scope=scope)
+    text, level, scope = item
+    return holds(read_request(text), "energy", scope=scope, level=level)
+
+
+@pytest.mark.parametrize("family", sorted(PARAPHRASES["families"]))
+def test_held_out_paraphrases_read_as_their_intent(family):
+    phrases = held_out(family)
+    assert len(PARAPHRASES["families"][family]["phrases"]) >= 30
+    share = np.mean([hit(family, p) for p in phrases])
+    assert share >= 0.8, f"{family}: {share:.0%} of {len(phrases)} held-out phrases"
+
+
+def test_negations_complaints_and_scopes():
+    assert holds(read_request("it's too close to the floor"), "change", "height", 1)
+    assert holds(read_request("don't go higher"), "change", "height", -1)
+    assert holds(read_request("not so fast"), "change", "speed", -1)
+    assert holds(read_request("not fast enough"), "change", "speed", 1)
+    assert holds(read_request("no spirals in the chorus"), "avoid", primitive="spiral", scope="chorus")
+    reading = read_request("A calm, slow opening. In the middle part, fast spirals.")
+    assert holds(reading, "energy", scope="opening", level=0.15)
+    assert holds(reading, "want", primitive="spiral", scope="middle")
+    after = [i for i in read_request("faster after 0:30").intents if i.kind == "change"][0]
+    assert after.scope.kind == "after" and after.scope.seconds == (30.0,)
+
+
+@pytest.mark.parametrize("text", ["", "   ", "asdf qwer zxcv", "plus vite s'il vous plaît", "schneller bitte"])
+def test_unreadable_requests_are_said_to_be_unreadable(text):
+    assert not read_request(text).readable
+
+
+def sectioned(bpm: float, energies: list[float], beats_per_section: int = 16):
+    n = beats_per_section * len(energies)
+    times = 0.5 + np.arange(n) * 60.0 / bpm
+    base = analysis_from_beats(times)
+    labels = "ABCB"
+    sections = tuple(Section(k, float(times[k * beats_per_section]), float(times[min((k + 1) * beats_per_section, n - 1)]),
+                             k * beats_per_section, (k + 1) * beats_per_section, e, labels[k % 4])
+                     for k, e in enumerate(energies))
+    return dataclasses.replace(base, sections=sections,
+                               beat_dbfs=np.repeat(energies, beats_per_section).astype(float))
+
+
+def test_scopes_resolve_to_the_parts_they_name():
+    song = sectioned(120, [-26, -14, -20, -14])  # A quiet, B loud (twice), C between
+    spans = [(0, 16), (16, 32), (32, 48), (48, 63)]
+    labels = ["A", "B", "C", "B"]
+    loud = np.array([-26, -14, -20, -14.0])
+    assert resolve_scope(ScopeSpec("chorus"), song, spans, labels, loud) == (1, 3)
+    assert resolve_scope(ScopeSpec("opening"), song, spans, labels, loud) == (0,)
+    assert resolve_scope(ScopeSpec("ending"), song, spans, labels, loud) == (3,)
+    assert resolve_scope(ScopeSpec("named", "C"), song, spans, labels, loud) == (2,)
+    assert resolve_scope(ScopeSpec("after", seconds=(16.0,)), song, spans, labels, loud) == (2, 3)
+    brief = make_brief("faster after 10:00", song, spans, labels, 1.73, refining=True)
+    assert not brief.targets and "names no part" in brief.notes[0]
+
+
+def test_a_speed_beyond_the_limit_is_answered_with_the_limit():
+    song = sectioned(120, [-20, -20])
+    brief = make_brief("fly at 10 m/s", song, [(0, 16), (16, 31)], ["A", "B"], 1.73, refining=False)
+    assert any("beyond the limit of 1.73 m/s" in note for note in brief.notes)
+
+
+def test_measures_tell_turning_from_climbing():
+    config = load_config(drones=9)
+    start = np.asarray(config.positions, dtype=float)
+    t = np.linspace(0.0, 4.0, 65)
+    for name, params, circling in (("rotate", {"angle_deg": 180, "axis": "z"}, 1.0),
+                                   ("move_z", {"dz_m": 0.5}, 0.0)):
+        path = REGISTRY[name].plan(start, 4.0, params, config)
+        pos, vel, _ = path.derivatives(t)
+        m = measure(pos, vel)
+        assert m.circling == pytest.approx(circling, abs=0.02)
+        assert m.moving >= 8 / 9 and m.mean_speed > 0.05  # the centre drone of a turn stays put
+    assert measure(pos, vel).mean_height == pytest.approx(start[:, 2].mean() + 0.25, abs=0.02)
+    assert rank_correlation([1, 2, 3], [2, 4, 9]) == pytest.approx(1.0)
+
+
+def test_music_energy_follows_loudness_and_tempo():
+    quiet_loud = span_energy(sectioned(120, [-28, -12]), [(0, 16), (16, 31)])
+    assert quiet_loud[1] > quiet_loud[0] + 0.3
+    slow = span_energy(sectioned(70, [-24, -24]), [(0, 16), (16, 31)])
+    fast = span_energy(sectioned(140, [-12, -12]), [(0, 16), (16, 31)])
+    assert fast.mean() > slow.mean() + 0.3
+
+
+class FirstChoiceBackend(ScriptedBackend):
+    """Not a language model: answers a decision schema with its first listed option."""
+
+    def __init__(self):
+        super().__init__([], model="first-choice")
+
+    def complete(self, messages, schema=None, *, max_tokens=0, seed=0):
+        self.requests.append([dict(m) for m in messages])
+        branch = schema["anyOf"][0]["properties"]
+        return Completion(json.dumps({"primitive": branch["primitive"]["const"],
+                                      "params": branch["params"]["enum"][0]}), self.model_name, 0.0)
+
+
+@pytest.fixture(scope="module")
+def four():
+    return config_from_dict({"swarm": {"positions": [[0, 0, 1], [1, 0, 1], [0, 1, 1], [1, 1, 1]]}})
+
+
+def test_a_calm_opening_and_explosive_chorus_are_designed_as_asked(four):
+    song = sectioned(120, [-24, -12, -20, -12])
+    result = design(song, four, "a calm opening, an explosive chorus with spirals", FirstChoiceBackend())
+    parts = result.brief["parts"]
+    speeds = {p["beats"]: p["measures"]["mean_speed"] for p in parts}
+    assert speeds["16-32"] >= 2 * speeds["0-16"]
+    assert any(p.startswith("spiral") for p in parts[1]["primitives"])
+    assert all(t["ok"] for t in result.brief["targets"]), [(t["asked"], t["got"]) for t in result.brief["targets"]]
+    assert "Read from the words" in result.brief["reading"] and "calm" in result.brief["reading"]
+
+
+def test_a_refinement_moves_what_was_asked_and_keeps_the_rest(four):
+    song = sectioned(120, [-24, -12, -20, -12])
+    backend = FirstChoiceBackend()
+    first = design(song, four, "a show", backend)
+    before = render(first.choreography, song, four)
+    result = refine(first.session, "faster in section C", backend)
+    assert result.changed and result.version == 1
+    (target,) = result.brief["targets"]
+    assert target["name"] == "speed" and target["ok"] and target["after"] >= 1.15 * target["before"]
+    # Parts before the named one are identical; the words named section C only.
+    kept = [u for u in result.brief["unchanged_parts"] if u["beats"] in ("0-16", "16-32")]
+    assert kept and all(u["identical"] for u in kept)
+    after = render(result.choreography, song, four)
+    spans = [(0, 16), (16, 32)]
+    for a, b in zip(measure_reference(before, song.beat_times, spans), measure_reference(after, song.beat_times, spans)):
+        assert a.to_dict() == pytest.approx(b.to_dict(), abs=1e-6)
+
+
+def test_a_refinement_that_reads_nothing_changes_nothing(four):
+    song = sectioned(120, [-24, -12])
+    first = design(song, four, "a show", FirstChoiceBackend())
+    backend = FirstChoiceBackend()
+    result = refine(first.session, "asdf qwer", backend)
+    assert not result.changed and result.version == 0 and len(first.session.versions) == 1
+    assert not backend.requests  # the model was not asked
+    assert "could not read" in result.brief["reading"]
