@@ -1,200 +1,287 @@
-"""Benchmark: the paper's Fig. 5 (design success, primitives vs waypoints, with and without
-self-correction, by swarm size) and its reprompting study, on the model that runs here.
+"""Benchmark: does the choreographer follow the music and the person's words, measurably?
+Today's code and a baseline revision side by side in one process, on real audio, with the
+embedded model (SmolLM2-135M) unless ``OPENAI_BASE_URL`` names another.
 
-Prints one JSON object:
+Songs: the demo song and songs rendered here through fluidsynth from tests/songs.py
+(``dance_128`` lively, ``ballad_72`` slow, ``sections_126`` with a loud chorus). Every figure is
+measured on the rendered reference with :mod:`swarmgpt.choreo.measures` (the same measures for
+both revisions):
 
-* ``success``: per modality and swarm size, over songs × seeds: the share of designs that are
-  valid after self-correction (up to ``--corrections`` per part), the share valid without it,
-  the mean design time and the mean time per request.
-  *Without self-correction* is read off the same runs: requests are seeded per (part, attempt),
-  so a design with correction whose every first answer was valid is exactly the design without
-  correction, and one whose first answer failed somewhere would have failed without correction
-  at that point.
-* ``reprompt``: for "faster", "higher", "fewer circles": the mean speed (m/s), mean height (m)
-  and share of beats under circling primitives of the design and of its refinement.
+* ``music``: neutral prompt per song: mean speed, Spearman rank correlation of speed against
+  loudness over the song's sixths, design time; ``lively_vs_slow`` speed ratio.
+* ``calm_explosive``: "calm opening, explosive chorus" on the demo song: chorus / opening speed.
+* ``demo``: the demo prompt: primitives and speeds in the chorus.
+* ``named``: held-out paraphrases naming a motion and a part, as first designs: share with the
+  motion in the named part.
+* ``refine``: held-out paraphrases per intent family, each a refinement of one neutral design:
+  share that moved the asked measure as far as asked (speed >= +15 %, height >= +0.2 m,
+  circling <= 0.7x, spread >= +20 %, amplitude >= +20 %, variety +1 primitive, and opposites)
+  with the parts the words do not name unchanged; refinement time.
+* ``scale``: design time at 10 and 200 drones on the demo song.
 
-The model is the embedded SmolLM2-135M by default; set ``OPENAI_BASE_URL`` (and
-``OPENAI_MODEL``, ``OPENAI_API_KEY``, ``SWARMGPT_STRUCTURED`` = json_schema | json_object | prompt)
-to measure any OpenAI-compatible endpoint instead. Songs are synthetic analyses (three sections
-of distinct tempo, loudness and key) so that runs need no audio.
+    nice -n 10 .venv/bin/python bench/choreo.py [--baseline 770bcc4] [--per-family 2] [--named 6]
 
-    .venv/bin/python bench/choreo.py [--sizes 10,50,200] [--songs 3] [--seeds 2]
+The machine is shared: timings are side by side, never absolute.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import platform
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from swarmgpt.choreo import DesignFailed, LLMError, LocalBackend, OpenAIBackend, design, refine
-from swarmgpt.config import load_config
-from swarmgpt.motion import render
-from swarmgpt.music.types import Section, analysis_from_beats
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT / "bench"), str(ROOT / "tests")]
 
-#: Primitives that move the drones around a centre: what "fewer circles" should reduce.
-CIRCLING = {"rotate", "spiral", "spiral_speed", "helix", "twister", "form_circle"}
-REPROMPTS = {"faster": "faster, please: more speed everywhere",
-             "higher": "higher: fly the drones higher up",
-             "fewer circles": "fewer circles: less circling and turning"}
-REQUEST = "a calm opening, then an explosive chorus, then a gentle ending"
-#: (tempo BPM, chords per section, loudness dBFS per section) of the synthetic songs.
-SONGS = [
-    (96.0, ["C:maj", "G:maj", "A:min"], [-24.0, -10.0, -20.0]),
-    (128.0, ["A:min", "E:min", "D:min"], [-18.0, -8.0, -14.0]),
-    (76.0, ["F:maj", "D:min", "C:maj"], [-28.0, -16.0, -26.0]),
-    (140.0, ["E:min", "C:maj", "B:min"], [-14.0, -6.0, -12.0]),
-]
+from baseline import load_baseline  # noqa: E402
 
+import swarmgpt  # noqa: E402
+from swarmgpt import choreo, music  # noqa: E402
+from swarmgpt.choreo import check  # noqa: E402
+from swarmgpt.choreo.brief import make_brief, read_request  # noqa: E402
+from swarmgpt.choreo.measures import measure_reference, primitives_in, rank_correlation, same_motion, sixths  # noqa: E402
+from swarmgpt.choreo.parts import plan_parts  # noqa: E402
+from swarmgpt.music.energy import mean_dbfs  # noqa: E402
 
-def song(index: int, beats_per_section: int):
-    """A synthetic analysis: three sections, each with its own chord and loudness."""
-    bpm, chords, energies = SONGS[index % len(SONGS)]
-    n = 3 * beats_per_section
-    times = 0.5 + np.arange(n) * 60.0 / bpm
-    base = analysis_from_beats(times, chords=[c for c in chords for _ in range(beats_per_section)])
-    sections = tuple(
-        Section(k, float(times[k * beats_per_section]), float(times[min((k + 1) * beats_per_section, n - 1)]),
-                k * beats_per_section, (k + 1) * beats_per_section, energies[k], "ABC"[k])
-        for k in range(3))
-    rng = np.random.default_rng(index)
-    return dataclasses.replace(
-        base, source=f"synthetic song {index} ({bpm:g} BPM)", sections=sections,
-        beat_dbfs=np.repeat(energies, beats_per_section) + rng.normal(0, 1.5, n),
-        beat_novelty=np.clip(rng.gamma(2.0, 0.15, n), 0, 1))
+NEUTRAL = "Design a drone show that fits this music."
+CALM_EXPLOSIVE = "A calm opening, then an explosive chorus."
+FAMILIES = {"faster": ("speed", 1), "slower": ("speed", -1), "higher": ("height", 1), "lower": ("height", -1),
+            "wider": ("spread", 1), "tighter": ("spread", -1), "less_circling": ("circling", -1),
+            "more_circling": ("circling", 1), "more_variety": ("variety", 1), "less_variety": ("variety", -1),
+            "bigger": ("amplitude", 1), "smaller": ("amplitude", -1)}
 
 
-def backend_from_env():
-    if os.environ.get("OPENAI_BASE_URL"):
-        return OpenAIBackend(structured=os.environ.get("SWARMGPT_STRUCTURED", "json_object"))
-    return LocalBackend()
+class Revision:
+    """One revision of the package: its analysis, config, design, refine and render."""
+
+    def __init__(self, package, name: str):
+        self.name, self.pkg = name, package
+        self.backend = self._backend()
+
+    def _backend(self):
+        if os.environ.get("OPENAI_BASE_URL"):
+            return self.pkg.choreo.OpenAIBackend(structured=os.environ.get("SWARMGPT_STRUCTURED", "json_object"))
+        return self.pkg.choreo.LocalBackend()
+
+    def analyse(self, path: Path):
+        return self.pkg.music.analyze(path)
+
+    def config(self, n: int):
+        return self.pkg.config.load_config(drones=n)
+
+    def design(self, analysis, config, prompt: str, seed: int = 0):
+        started = time.perf_counter()
+        result = self.pkg.choreo.design(analysis, config, prompt, self.backend, seed=seed)
+        return result, time.perf_counter() - started
+
+    def refine(self, session, message: str):
+        started = time.perf_counter()
+        result = self.pkg.choreo.refine(session, message, self.backend)
+        return result, time.perf_counter() - started
+
+    def render(self, choreography, analysis, config):
+        return self.pkg.motion.render(choreography, analysis, config)
 
 
-def run_design(analysis, config, backend, modality: str, seed: int, corrections: int,
-               protocol: str = "decision") -> dict:
-    started = time.perf_counter()
-    try:
-        result = design(analysis, config, REQUEST, backend, modality=modality,
-                        max_corrections=corrections, protocol=protocol, seed=seed)
-        attempts, ok, reason = result.attempts, True, ""
-    except DesignFailed as exc:
-        attempts, ok, reason = exc.attempts, False, exc.problems[0]
-    except LLMError as exc:  # e.g. the answer cannot fit the model's context
-        attempts, ok, reason = (), False, str(exc)
-    first_answers_ok = ok and all(a.ok for a in attempts if _is_first(a, attempts))
-    return {"ok": ok, "ok_without_correction": first_answers_ok,
-            "seconds": time.perf_counter() - started, "requests": len(attempts),
-            "request_seconds": [round(a.seconds, 3) for a in attempts],
-            "corrections": sum(not a.ok for a in attempts), "failure": reason[:300]}
+def songs() -> dict[str, Path]:
+    from songs import get_song
+
+    out = {"demo": music.demo_song_path()}
+    for name in ("dance_128", "ballad_72", "sections_126"):
+        out[name] = get_song(name).path
+    return out
 
 
-def _is_first(attempt, attempts) -> bool:
-    return attempt is next(a for a in attempts if a.part == attempt.part)
+def spans_of(analysis) -> list[tuple[int, int]]:
+    return [(p.start_beat, p.end_beat) for p in plan_parts(analysis)]
 
 
-def success_table(args, backend) -> list[dict]:
+def sixth_loudness(analysis) -> list[float]:
+    edges = np.linspace(0.0, analysis.duration, 7)
+    out = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        inside = (analysis.beat_times >= a) & (analysis.beat_times < b)
+        out.append(mean_dbfs(analysis.beat_dbfs[inside]) if inside.any() else -80.0)
+    return out
+
+
+def music_row(rev: Revision, name: str, path: Path, n: int = 10) -> dict:
+    analysis, config = rev.analyse(path), rev.config(n)
+    result, seconds = rev.design(analysis, config, NEUTRAL)
+    reference = rev.render(result.choreography, analysis, config)
+    speeds = [m.mean_speed for m in sixths(reference, analysis.duration)]
+    loud = sixth_loudness(analysis)
+    return {"song": name, "tempo_bpm": round(analysis.tempo_bpm, 1), "design_seconds": round(seconds, 1),
+            "mean_speed": round(float(np.linalg.norm(reference.vel, axis=-1)[:, reference.t >= 0].mean()), 3),
+            "sixth_speeds": [round(v, 3) for v in speeds], "sixth_dbfs": [round(v, 1) for v in loud],
+            "loudness_range_db": round(float(np.ptp(loud)), 1),
+            "speed_loudness_rank_correlation": round(rank_correlation(speeds, loud), 3),
+            "primitives": [a.primitive for a in result.choreography.actions]}
+
+
+def scoped_speeds(rev: Revision, path: Path, prompt: str) -> dict:
+    """Mean speed of each scope the prompt names, with the parts' primitives."""
+    analysis, config = rev.analyse(path), rev.config(10)
+    result, seconds = rev.design(analysis, config, prompt)
+    reference = rev.render(result.choreography, analysis, config)
+    spans = spans_of(analysis)
+    labels = [p.label for p in plan_parts(analysis)]
+    brief = make_brief(prompt, analysis, spans, labels, config.limits.v_max, refining=False)
+    measures = measure_reference(reference, analysis.beat_times, spans)
+    out = {"design_seconds": round(seconds, 1), "scopes": {}}
+    for intent in brief.reading.intents:
+        parts = choreo.brief.resolve_scope(intent.scope, analysis, spans, labels,
+                                           np.array([mean_dbfs(analysis.beat_dbfs[a:b + 1]) for a, b in spans]))
+        w = np.array([analysis.beat_times[spans[k][1]] - analysis.beat_times[spans[k][0]] for k in parts])
+        out["scopes"][intent.scope.kind] = {
+            "beats": [list(spans[k]) for k in parts],
+            "mean_speed": round(float(np.dot([measures[k].mean_speed for k in parts], w) / w.sum()), 3),
+            "peak_speed": round(max(measures[k].peak_speed for k in parts), 3),
+            "primitives": sorted({p for k in parts for p in primitives_in(result.choreography, *spans[k])})}
+    return out
+
+
+def named_row(rev: Revision, path: Path, item: list) -> dict:
+    text, primitive, scope = item
+    analysis, config = rev.analyse(path), rev.config(10)
+    result, seconds = rev.design(analysis, config, text)
+    spans = spans_of(analysis)
+    labels = [p.label for p in plan_parts(analysis)]
+    loud = np.array([mean_dbfs(analysis.beat_dbfs[a:b + 1]) for a, b in spans])
+    intent = next((i for i in read_request(text).intents if i.kind == "want"), None)
+    parts = choreo.brief.resolve_scope(intent.scope, analysis, spans, labels, loud) if intent else ()
+    group = {"spiral": {"spiral", "spiral_speed"}}.get(primitive, {primitive})
+    # Today's designer may cut a part into pieces: look at every action inside the scope.
+    used = {p for k in parts for p in primitives_in(result.choreography, *spans[k])}
+    return {"request": text, "primitive": primitive, "scope": scope, "design_seconds": round(seconds, 1),
+            "parts": [list(spans[k]) for k in parts], "used": sorted(used), "ok": bool(group & used)}
+
+
+def refinement_rows(rev: Revision, path: Path, phrases: dict[str, list[str]]) -> list[dict]:
+    analysis, config = rev.analyse(path), rev.config(10)
+    base, _ = rev.design(analysis, config, NEUTRAL)
+    spans = spans_of(analysis)
+    labels = [p.label for p in plan_parts(analysis)]
+    loud = np.array([mean_dbfs(analysis.beat_dbfs[a:b + 1]) for a, b in spans])
+    weights = np.array([analysis.beat_times[b] - analysis.beat_times[a] for a, b in spans])
+    before_ref = rev.render(base.choreography, analysis, config)
+    before = measure_reference(before_ref, analysis.beat_times, spans)
     rows = []
-    cases = [("primitives", p, args.sizes) for p in args.protocols] + [("waypoints", "-", args.waypoint_sizes)]
-    for modality, protocol, sizes in cases:
-        for n in sizes:
-            config = load_config(drones=n)
-            runs = []
-            for s in range(args.songs):
-                analysis = song(s, args.beats)
-                for seed in range(args.seeds):
-                    runs.append(run_design(analysis, config, backend, modality, seed, args.corrections,
-                                           protocol if modality == "primitives" else "decision")
-                                | {"song": s, "seed": seed})
-            times = [t for r in runs for t in r["request_seconds"]]
-            rows.append({
-                "modality": modality, "protocol": protocol, "drones": n, "designs": len(runs),
-                "success_with_correction": float(np.mean([r["ok"] for r in runs])),
-                "success_without_correction": float(np.mean([r["ok_without_correction"] for r in runs])),
-                "mean_design_seconds": float(np.mean([r["seconds"] for r in runs])),
-                "mean_request_seconds": float(np.mean(times)) if times else None,
-                "runs": runs})
-            print(json.dumps({k: v for k, v in rows[-1].items() if k != "runs"}), flush=True)
-    return rows
-
-
-def statistics(choreography, analysis, config) -> dict:
-    """Mean speed (m/s) and height (m) of the rendered reference; share of the show's beats
-    under circling primitives."""
-    reference = render(choreography, analysis, config)
-    beats = sum(a.end_beat - a.start_beat for a in choreography.actions)
-    circling = sum(a.end_beat - a.start_beat for a in choreography.actions if a.primitive in CIRCLING)
-    return {"mean_speed": float(np.linalg.norm(reference.vel, axis=-1).mean()),
-            "mean_height": float(reference.pos[..., 2].mean()),
-            "circling_share": circling / beats if beats else 0.0,
-            "primitives": [a.primitive for a in choreography.actions]}
-
-
-def reprompt_table(args, backend) -> list[dict]:
-    config = load_config(drones=args.reprompt_drones)
-    rows = []
-    for s in range(args.reprompt_songs):
-        analysis = song(s, args.beats)
-        try:
-            base = design(analysis, config, REQUEST, backend, seed=s)
-        except (DesignFailed, LLMError) as exc:
-            rows.append({"song": s, "failure": str(exc)[:300]})
-            continue
-        before = statistics(base.choreography, analysis, config)
-        for name, message in REPROMPTS.items():
+    for family, texts in phrases.items():
+        measure, direction = FAMILIES[family]
+        for text in texts:
             base.session.revert(0)
-            started = time.perf_counter()
+            intents = [i for i in read_request(text).intents if i.kind == "change" and i.measure == measure]
+            scope = intents[0].scope if intents else choreo.brief.ScopeSpec()
+            parts = choreo.brief.resolve_scope(scope, analysis, spans, labels, loud)
             try:
-                after = refine(base.session, message, backend)
-                stats = statistics(after.choreography, analysis, config)
-            except (DesignFailed, LLMError) as exc:
-                rows.append({"song": s, "reprompt": name, "failure": str(exc)[:300]})
+                result, seconds = rev.refine(base.session, text)
+            except Exception as exc:  # a failed refinement counts as a miss, with its reason
+                rows.append({"family": family, "request": text, "ok": False, "failure": str(exc)[:200]})
                 continue
-            rows.append({"song": s, "reprompt": name, "seconds": time.perf_counter() - started,
-                         "before": before, "after": stats,
-                         "change": {k: stats[k] - before[k] for k in ("mean_speed", "mean_height", "circling_share")}})
-            print(json.dumps({k: rows[-1][k] for k in ("song", "reprompt", "change")}), flush=True)
+            after_ref = rev.render(result.choreography, analysis, config)
+            after = measure_reference(after_ref, analysis.beat_times, spans)
+            w = weights[list(parts)]
+            if measure == "variety":
+                b = len({p for k in parts for p in primitives_in(base.choreography, *spans[k])})
+                a = len({p for k in parts for p in primitives_in(result.choreography, *spans[k])})
+                moved = a >= b + 1 if direction > 0 else a <= max(b - 1, 1)
+            else:
+                name = choreo.brief.MEASURE_OF[measure]
+                b = float(np.dot([before[k][name] for k in parts], w) / w.sum())
+                a = float(np.dot([after[k][name] for k in parts], w) / w.sum())
+                moved = check.change_met(measure, direction, b, a)
+            others = [k for k in range(len(spans)) if k not in parts]
+            kept = all(same_motion(before_ref, after_ref, analysis.beat_times, spans[k]) for k in others)
+            rows.append({"family": family, "request": text, "before": round(b, 3), "after": round(a, 3),
+                         "moved": bool(moved), "others_unchanged": bool(kept), "ok": bool(moved and kept),
+                         "seconds": round(seconds, 1), "new_version": getattr(result, "changed", True)})
     return rows
 
 
-def summary(reprompts: list[dict]) -> dict:
+def held_out(family: str, count: int) -> list:
+    data = json.loads((ROOT / "tests" / "data" / "paraphrases.json").read_text())
+    every = data["held_out_every"]
+    phrases = [p for k, p in enumerate(data["families"][family]["phrases"]) if k % every == every - 1]
+    return phrases[:count]
+
+
+def family_summary(rows: list[dict]) -> dict:
     out = {}
-    for name in REPROMPTS:
-        done = [r for r in reprompts if r.get("reprompt") == name and "change" in r]
-        tried = [r for r in reprompts if r.get("reprompt") == name]
-        out[name] = {"refinements": len(done), "failed": len(tried) - len(done),
-                     **{f"mean_change_{k}": float(np.mean([r["change"][k] for r in done])) if done else None
-                        for k in ("mean_speed", "mean_height", "circling_share")}}
+    for family in FAMILIES:
+        mine = [r for r in rows if r["family"] == family]
+        if mine:
+            out[family] = {"refinements": len(mine), "success": round(float(np.mean([r["ok"] for r in mine])), 3)}
+    done = [r for r in rows if "seconds" in r]
+    out["all"] = {"refinements": len(rows), "success": round(float(np.mean([r["ok"] for r in rows])), 3) if rows else None,
+                  "mean_seconds": round(float(np.mean([r["seconds"] for r in done])), 1) if done else None}
     return out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ints = lambda text: [int(v) for v in text.split(",") if v]  # noqa: E731
-    parser.add_argument("--sizes", type=ints, default=[10, 50, 200], help="swarm sizes, primitives")
-    parser.add_argument("--waypoint-sizes", type=ints, default=[10, 50, 200], help="swarm sizes, waypoints")
-    parser.add_argument("--songs", type=int, default=3)
-    parser.add_argument("--seeds", type=int, default=2)
-    parser.add_argument("--beats", type=int, default=16, help="beats per section (3 sections)")
-    parser.add_argument("--corrections", type=int, default=2)
-    parser.add_argument("--protocols", type=lambda text: [v for v in text.split(",") if v],
-                        default=["decision"], help="primitive answer protocols: decision, actions")
-    parser.add_argument("--reprompt-songs", type=int, default=2)
-    parser.add_argument("--reprompt-drones", type=int, default=10)
+    parser.add_argument("--baseline", default="770bcc4", help="git revision to run side by side ('' for none)")
+    parser.add_argument("--per-family", type=int, default=2, help="held-out phrases per refinement family")
+    parser.add_argument("--named", type=int, default=6, help="held-out named-motion phrases")
+    parser.add_argument("--refine-song", default="dance_128")
+    parser.add_argument("--named-song", default="sections_126")
+    parser.add_argument("--scale", type=lambda t: [int(v) for v in t.split(",") if v], default=[10, 200],
+                        help="swarm sizes for the design-time row")
+    parser.add_argument("--parts", default="music,calm_explosive,demo,named,refine,scale",
+                        help="which rows to run")
     args = parser.parse_args()
+    wanted = set(args.parts.split(","))
+    revisions = [Revision(swarmgpt, "today")]
+    if args.baseline:
+        revisions.append(Revision(load_baseline(args.baseline), args.baseline))
+    paths = songs()
+    out: dict = {"bench": "choreo", "machine": f"{platform.processor() or platform.machine()}, "
+                 f"{os.cpu_count()} cores, shared with other work", "settings": vars(args), "revisions": {}}
+    for rev in revisions:
+        row: dict = {}
+        started = time.perf_counter()
+        if "music" in wanted:
+            row["music"] = [music_row(rev, name, path) for name, path in paths.items()]
+            by = {r["song"]: r for r in row["music"]}
+            row["lively_vs_slow"] = round(by["dance_128"]["mean_speed"] / max(by["ballad_72"]["mean_speed"], 1e-6), 2)
+            print(json.dumps({rev.name: {"music": row["music"], "lively_vs_slow": row["lively_vs_slow"]}}), flush=True)
+        if "calm_explosive" in wanted:
+            row["calm_explosive"] = scoped_speeds(rev, paths["demo"], CALM_EXPLOSIVE)
+            scopes = row["calm_explosive"]["scopes"]
+            if "chorus" in scopes and "opening" in scopes:
+                row["calm_explosive"]["chorus_over_opening"] = round(
+                    scopes["chorus"]["mean_speed"] / max(scopes["opening"]["mean_speed"], 1e-6), 2)
+            print(json.dumps({rev.name: {"calm_explosive": row["calm_explosive"]}}), flush=True)
+        if "demo" in wanted:
+            from swarmgpt.cli.show_cmd import DEMO_PROMPT
 
-    backend = backend_from_env()
-    started = time.perf_counter()
-    table = success_table(args, backend)
-    reprompts = reprompt_table(args, backend) if args.reprompt_songs else []
-    print(json.dumps({
-        "bench": "choreo", "model": backend.model_name, "machine": platform.processor() or platform.machine(),
-        "settings": vars(args), "seconds": time.perf_counter() - started,
-        "success": table, "reprompt": reprompts, "reprompt_summary": summary(reprompts)}, indent=1))
+            row["demo"] = scoped_speeds(rev, paths["demo"], DEMO_PROMPT)
+            print(json.dumps({rev.name: {"demo": row["demo"]}}), flush=True)
+        if "named" in wanted:
+            row["named"] = [named_row(rev, paths[args.named_song], item) for item in held_out("named_motion", args.named)]
+            row["named_share"] = round(float(np.mean([r["ok"] for r in row["named"]])), 3)
+            print(json.dumps({rev.name: {"named": row["named"], "named_share": row["named_share"]}}), flush=True)
+        if "refine" in wanted:
+            phrases = {f: held_out(f, args.per_family) for f in FAMILIES}
+            row["refine"] = refinement_rows(rev, paths[args.refine_song], phrases)
+            row["refine_summary"] = family_summary(row["refine"])
+            print(json.dumps({rev.name: {"refine_summary": row["refine_summary"]}}), flush=True)
+        if "scale" in wanted:
+            analysis = rev.analyse(paths["demo"])
+            row["scale"] = {}
+            for n in args.scale:
+                _, seconds = rev.design(analysis, rev.config(n), NEUTRAL)
+                row["scale"][str(n)] = round(seconds, 1)
+                print(json.dumps({rev.name: {"design_seconds_at": {n: round(seconds, 1)}}}), flush=True)
+        row["seconds"] = round(time.perf_counter() - started, 1)
+        out["revisions"][rev.name] = row
+    print(json.dumps(out, indent=1))
 
 
 if __name__ == "__main__":

@@ -175,3 +175,14 @@ def test_a_refinement_that_reads_nothing_changes_nothing(four):
     assert not result.changed and result.version == 0 and len(first.session.versions) == 1
     assert not backend.requests  # the model was not asked
     assert "could not read" in result.brief["reading"]
+
+
+def test_options_are_screened_on_a_fixed_number_of_drones():
+    from swarmgpt.choreo.levels import SCREEN_DRONES, screened
+
+    rng = np.random.default_rng(0)
+    pos = rng.normal(size=(200, 9, 3))
+    pos[17, -1] += 50.0  # travels farthest: always screened
+    picked = screened(pos)
+    assert picked.size <= SCREEN_DRONES and 17 in picked
+    assert screened(pos[:10]).tolist() == list(range(10))

@@ -80,6 +80,7 @@ class _Design:
     note: str
     design_version: int | None = None
     session: dict[str, Any] | None = None
+    brief: dict[str, Any] | None = None
 
 
 def _create(song: Path, config: SwarmConfig, out: Path, beats: str, report: Reporter,
@@ -92,7 +93,7 @@ def _create(song: Path, config: SwarmConfig, out: Path, beats: str, report: Repo
         first = design(analysis)
     version = build_version(1, first.choreography, analysis, config, note=first.note,
                             report=report, timings=timings)
-    version = dataclasses.replace(version, design_version=first.design_version)
+    version = dataclasses.replace(version, design_version=first.design_version, brief=first.brief)
     with _timed(timings, "save"):
         report("save", 0.0, f"saving {out}")
         show = save_new_show(out, song, analysis, config, version, session=first.session)
@@ -124,9 +125,14 @@ def _attempt_reporter(report: Reporter) -> Callable[[Any, int], None]:
 
 
 def _report_design(result: Any, report: Reporter) -> None:
+    brief = result.brief
+    met = sum(t["ok"] for t in brief.get("targets", []))
+    asked = f", brief {met}/{len(brief['targets'])} met" if brief.get("targets") else ""
     report("design", 1.0, f"{len(result.choreography.actions) or len(result.choreography.waypoints)} "
                           f"{result.choreography.modality} in {result.seconds:.1f} s, "
-                          f"{result.corrections} correction(s)")
+                          f"{result.corrections} correction(s){asked}")
+    for note in brief.get("notes", []):
+        report("design", 1.0, note)
 
 
 def create_from_prompt(song: Path, config: SwarmConfig, prompt: str, out: Path, llm: str = "local",
@@ -143,7 +149,7 @@ def create_from_prompt(song: Path, config: SwarmConfig, prompt: str, out: Path, 
                                on_attempt=_attempt_reporter(report))
         _report_design(result, report)
         return _Design(result.choreography, f"design: {prompt}", result.version,
-                       result.session.to_dict())
+                       result.session.to_dict(), result.brief)
 
     return _create(song, config, out, beats, report, timings, ask)
 
@@ -151,7 +157,9 @@ def create_from_prompt(song: Path, config: SwarmConfig, prompt: str, out: Path, 
 def refine_show(folder: Path, message: str, llm: str = "local", model: str | None = None,
                 report: Reporter = _silent, timings: dict[str, float] | None = None) -> Show:
     """A new version of a saved show, changed as ``message`` asks; the current version stays
-    when the model's answer does not validate (``DesignFailed`` is raised)."""
+    when the model's answer does not validate (``DesignFailed`` is raised). When the words ask
+    for nothing the design can change (or the answer equals the current design), no version is
+    added: the show comes back as it was, its ``current.brief`` saying why (``changed`` False)."""
     from swarmgpt import choreo
 
     timings = timings if timings is not None else {}
@@ -172,10 +180,15 @@ def refine_show(folder: Path, message: str, llm: str = "local", model: str | Non
             save_session(show, session.to_dict())  # the failed exchange stays in the conversation
             raise
         _report_design(result, report)
+    if not result.changed:
+        # Nothing to fly differently: no new version poses as one; the conversation is kept.
+        save_session(show, session.to_dict())
+        report("save", 1.0, f"nothing changed: version {show.current.number} stays current")
+        return dataclasses.replace(show, current=dataclasses.replace(show.current, brief=result.brief))
 
     version = build_version(next_version_number(show), result.choreography, show.analysis, show.config,
                             note=f"refine: {message}", report=report, timings=timings)
-    version = dataclasses.replace(version, design_version=result.version)
+    version = dataclasses.replace(version, design_version=result.version, brief=result.brief)
     show = add_version(show, version, session=result.session.to_dict())
     report("save", 1.0, f"version {version.number}")
     return show

@@ -16,6 +16,9 @@ refine and export a show::
         reference.npz           Reference arrays: t (T,), pos/vel (N, T, 3), waypoint_* …
         trajectories.npz        Trajectories arrays: t (T,), pos/vel/acc (N, T, 3), ref_pos …
         certificate.json        the SafetyReport of trajectories.npz
+        brief.json              the brief report, when a model designed it: request, reading,
+                                changed, targets (name, scope, asked, got, ok, numbers),
+                                unchanged_parts (swarmgpt.choreo.DesignResult.brief)
         simulation.npz/.json    the crazyflow rollout, once `swarmgpt simulate` ran
       versions/<g>-v002/ …
       exports/                  written by `swarmgpt export`
@@ -62,6 +65,7 @@ class ShowVersion:
     note: str = ""  # how this version came to be ("choreography file x.json", "refine: higher")
     created: str = ""  # ISO 8601, UTC
     design_version: int | None = None  # index of this design in the session, if a model made it
+    brief: dict | None = None  # the brief report (asked -> got per target), if a model made it
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -128,6 +132,8 @@ def _write_version_folder(folder: Path, dirname: str, version: ShowVersion) -> N
         (staging / "reference.npz").write_bytes(_npz_bytes(version.reference.arrays()))
         (staging / "trajectories.npz").write_bytes(_npz_bytes(version.trajectories.arrays()))
         (staging / "certificate.json").write_text(_json(version.report.to_dict()))
+        if version.brief is not None:
+            (staging / "brief.json").write_text(_json(version.brief))
 
 
 def _manifest_entry(version: ShowVersion, dirname: str) -> dict[str, Any]:
@@ -270,7 +276,8 @@ def load_version(folder: Path, entry: dict[str, Any]) -> ShowVersion:
             trajectories=Trajectories.from_arrays(_read_npz(vdir / "trajectories.npz")),
             report=SafetyReport.from_dict(_read_json(vdir / "certificate.json")),
             note=entry.get("note", ""), created=entry.get("created", ""),
-            design_version=entry.get("design_version"))
+            design_version=entry.get("design_version"),
+            brief=_read_json(vdir / "brief.json") if (vdir / "brief.json").is_file() else None)
     except (KeyError, TypeError) as exc:
         raise ShowError(f"{vdir}: incomplete or from another version of swarmgpt ({exc})") from None
 

@@ -32,6 +32,10 @@ MIN_OPTION_SAMPLES, MAX_OPTION_SAMPLES = 33, 129
 #: Share of the speed and acceleration limits an option keeps free (the coarse sampling can
 #: miss a peak by about this much; the validator checks the chosen option at 100 Hz).
 LIMIT_MARGIN = 0.03
+#: Values tried per parameter with the others at their example values.
+SINGLES = 6
+#: Drones an option is screened on (see :func:`screened`).
+SCREEN_DRONES = 30
 #: Shares of the parameter ranges tried with every numeric parameter at once (see _scaled).
 SCALED = (0.25, 0.4, 0.55, 0.7, 0.85)
 
@@ -71,6 +75,13 @@ def candidates(param: Any, example: Any) -> list[Any]:
     return sorted({_round(param, min(hi, max(lo, v))) for v in values})
 
 
+def _thin(values: list[Any], keep: int) -> list[Any]:
+    """At most ``keep`` of ``values``, evenly spread, the ends kept."""
+    if len(values) <= keep:
+        return values
+    return [values[i] for i in np.unique(np.linspace(0, len(values) - 1, keep).round().astype(int))]
+
+
 def _scaled(primitive: Any, base: Mapping[str, Any], share: float) -> dict[str, Any]:
     """Every numeric parameter at ``share`` of the way from its smallest magnitude to its
     largest (signed ranges: towards the positive end): the big-and-fast corner of the
@@ -104,13 +115,36 @@ def _samples(duration: float) -> int:
     return int(np.clip(np.ceil(duration * OPTION_SAMPLE_RATE), MIN_OPTION_SAMPLES, MAX_OPTION_SAMPLES))
 
 
+def screened(pos: np.ndarray, keep: int = SCREEN_DRONES) -> np.ndarray:
+    """The drones an option is screened on, at most ``keep`` of them: those that travel
+    farthest and those farthest from the centre (the fastest in a turn), then an even spread
+    of the rest. The cost of choosing options then stays the same for every swarm size.
+
+    Args:
+        pos: the option's path, shape (n, T, 3), m.
+
+    Returns:
+        drone indices, shape (≤ keep,).
+    """
+    n = pos.shape[0]
+    if n <= keep:
+        return np.arange(n)
+    travel = np.linalg.norm(pos[:, -1] - pos[:, 0], axis=-1) + np.linalg.norm(pos[:, pos.shape[1] // 2] - pos[:, 0], axis=-1)
+    reach = np.linalg.norm(pos[:, 0] - pos[:, 0].mean(axis=0), axis=-1)
+    third = keep // 3
+    chosen = {*np.argsort(travel)[-third:].tolist(), *np.argsort(reach)[-third:].tolist()}
+    chosen.update(np.linspace(0, n - 1, keep - len(chosen)).round().astype(int).tolist())
+    return np.array(sorted(chosen))[:keep]
+
+
 def evaluate(primitive: Any, values: Mapping[str, Any], start: np.ndarray, duration: float,
              config: SwarmConfig) -> Option | None:
     """The option of these values, or None when they do not fly (limits with
     :data:`LIMIT_MARGIN` to spare, room) or a motion does not move.
 
-    Sampled at :data:`OPTION_SAMPLE_RATE`, not at the validator's 100 Hz: the cost stays the same
-    for every swarm size per sample, and the validator still checks the chosen one densely.
+    Sampled at :data:`OPTION_SAMPLE_RATE` on at most :data:`SCREEN_DRONES` drones (the room on
+    all of them), not at the validator's 100 Hz on every drone: a screen whose cost does not
+    grow with the swarm; the validator still checks the chosen option densely on all drones.
     """
     try:
         path = primitive.plan(start, duration, values, config)
@@ -120,18 +154,17 @@ def evaluate(primitive: Any, values: Mapping[str, Any], start: np.ndarray, durat
     # three evaluations): a screen, the validator checks the chosen option exactly.
     t = np.linspace(0.0, duration, _samples(duration))
     pos = path.position(t)
+    room = getattr(config, "flight_arena", config.arena)
+    if np.any(pos.min(axis=(0, 1)) < room.lo) or np.any(pos.max(axis=(0, 1)) > room.hi):
+        return None
+    pos = pos[screened(pos)]
     vel = np.gradient(pos, t, axis=1)
     acc = np.gradient(vel, t, axis=1)
     speed = np.linalg.norm(vel, axis=-1)
     if primitive.kind == "motion" and speed.max() < STILL:
         return None
-    # The room the choreography may use: with take-off and landing, the arena with its floor
-    # raised by a clearance (``flight_arena``); configs before that have only ``arena``.
-    room = getattr(config, "flight_arena", config.arena)
-    lo, hi = room.lo, room.hi
     flies = (speed.max() <= config.limits.v_max * (1 - LIMIT_MARGIN)
-             and np.linalg.norm(acc, axis=-1).max() <= config.limits.a_max * (1 - LIMIT_MARGIN)
-             and np.all(pos.min(axis=(0, 1)) >= lo) and np.all(pos.max(axis=(0, 1)) <= hi))
+             and np.linalg.norm(acc, axis=-1).max() <= config.limits.a_max * (1 - LIMIT_MARGIN))
     if not flies:
         return None
     return Option(primitive.name, dict(values), measure(pos, vel), pos[:, -1])
@@ -152,7 +185,7 @@ def part_options(registry: Mapping[str, Any], names: Sequence[str], start: np.nd
         base = _base_values(primitive)
         tried: list[dict[str, Any]] = []
         singles = [{**base, p.name: v} for p in primitive.params
-                   for v in candidates(p, base[p.name]) if v != base[p.name]]
+                   for v in _thin(candidates(p, base[p.name]), SINGLES) if v != base[p.name]]
         for values in [base, *singles, *(_scaled(primitive, base, q) for q in SCALED)]:
             if values in tried:
                 continue

@@ -93,12 +93,36 @@ def default_llm() -> str:
     return "local"
 
 
+def brief_table(brief: dict) -> Table:
+    """What was asked and what the design gives, per target of the brief, with the numbers."""
+    table = Table(title="asked -> got", title_justify="left")
+    for column in ("", "target", "where", "asked", "got"):
+        table.add_column(column)
+    for target in brief.get("targets", []):
+        table.add_row("[green]✓[/]" if target["ok"] else "[red]✗[/]", target["name"], target["scope"],
+                      target["asked"], target["got"])
+    kept = brief.get("unchanged_parts", [])
+    if kept:
+        same = [u["beats"] for u in kept if u["identical"]]
+        moved = [u["beats"] for u in kept if not u["identical"]]
+        text = (f"beats {', '.join(same)} identical" if same else "") + (
+            f"{'; ' if same else ''}beats {', '.join(moved)} same moves from a new start" if moved else "")
+        table.add_row("[green]✓[/]" if not moved else "[yellow]~[/]", "unnamed parts", "", "unchanged", text)
+    return table
+
+
 def print_summary(show: Show, started: float, timings: dict[str, float]) -> None:
-    """The closing summary: song, beats, design, certificate figures and time spent."""
+    """The closing summary: song, beats, design, asked -> got, certificate figures and time spent."""
     version = show.current
     choreography = version.choreography
     from swarmgpt.safety.hints import crowding_hints
 
+    if version.brief is not None:
+        console.print(f"[bold]reading[/] {version.brief['reading']}")
+        if version.brief.get("targets") or version.brief.get("unchanged_parts"):
+            console.print(brief_table(version.brief))
+        if not version.brief.get("changed", True):
+            console.print(f"[yellow]nothing changed[/]: no new version; version {version.number} stays current")
     hints = crowding_hints(version.trajectories, version.report, show.config)
     console.print(certificate_table(version.report, f"{show.folder} · version {version.number}", hints))
     used = sorted({a.primitive for a in choreography.actions})
