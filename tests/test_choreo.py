@@ -15,7 +15,7 @@ from swarmgpt.choreo import (DesignFailed, DesignSession, LLMError, LocalBackend
                              ScriptedBackend, backend_from_spec, design, refine)
 from swarmgpt.choreo import feedback, prompt
 from swarmgpt.choreo.backends import Completion, extract_json_text
-from swarmgpt.choreo.designer import _Composer
+from swarmgpt.choreo.designer import DECISION_PART_BEATS, _Composer
 from swarmgpt.choreo.levels import decision_primitives, part_options
 from swarmgpt.choreo.parts import analysis_until, grid_step, plan_parts
 from swarmgpt.choreo.schema import actions_schema, decision_schema, waypoints_schema
@@ -378,7 +378,7 @@ def test_a_long_song_is_designed_in_parts_of_bounded_size(trio):
     backend = FirstChoiceBackend()
     result = design(song, trio, "x", backend)
     actions = result.choreography.actions
-    assert len(actions) == len(plan_parts(song)) >= 15
+    assert len(actions) == len(plan_parts(song, max_beats=DECISION_PART_BEATS)) >= 15
     assert actions[0].start_beat == 0 and actions[-1].end_beat == 399
     assert all(a.end_beat == b.start_beat for a, b in zip(actions, actions[1:]))
     assert all(a.primitive != b.primitive for a, b in zip(actions, actions[1:]))

@@ -502,9 +502,10 @@ CIRCLING_FLOOR = 0.15
 
 
 def target_speed(level: float, v_max: float) -> float:
-    """The mean speed (m/s) of an energy level in [0, 1]: 0 holds still, 1 about 0.4× the top
-    speed (an eased motion peaks at ~1.9× its mean, and turns slow down where they reverse)."""
-    return float(v_max * (0.03 + 0.38 * max(level, 0.0) ** 1.2)) if level > 0 else 0.0
+    """The mean speed (m/s) of an energy level in [0, 1]: 0 holds still, 1 about 0.45× the top
+    speed (an eased motion peaks at ~1.9× its mean). Convex, so that a lively song flies about
+    twice as fast as a slow one whose energy is a third lower."""
+    return float(v_max * (0.03 + 0.42 * max(level, 0.0) ** 1.6)) if level > 0 else 0.0
 
 
 def speed_band(level: float, v_max: float) -> tuple[float, float]:
@@ -513,7 +514,7 @@ def speed_band(level: float, v_max: float) -> tuple[float, float]:
         return 0.0, 0.15
     centre = target_speed(level, v_max)
     # calm may be still; anything livelier must move
-    return (0.0 if level <= LEVELS["calm"] + 0.05 else 0.65 * centre), min(1.5 * centre, v_max)
+    return (0.0 if level <= LEVELS["calm"] + 0.05 else 0.7 * centre), min(1.4 * centre, v_max)
 
 
 @dataclasses.dataclass(frozen=True)

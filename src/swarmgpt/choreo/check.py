@@ -20,8 +20,8 @@ from swarmgpt.choreo.levels import Option
 from swarmgpt.choreo.measures import Measures
 
 #: Options offered to the model per part, and per primitive among them.
-OFFERED = 8
-PER_PRIMITIVE = 2
+OFFERED = 5
+PER_PRIMITIVE = 1
 FORMATION_OR_HOLD = ("formation", "hold")
 #: Primitives named for turning: asked for, they must visibly turn (this circling share).
 TURNING = frozenset({"rotate", "spiral", "spiral_speed", "helix", "twister"})
@@ -90,9 +90,11 @@ def goal_problems(goal: Goal, kind: str, primitive: str, measures: Measures, bef
     elif primitive in want and primitive in TURNING and measures.circling < VISIBLE_TURN:
         problems.append(f"asked for {primitive} {where}: it hardly turns (circling share "
                         f"{measures.circling:.2f}, needs >= {VISIBLE_TURN:.2f}); choose a faster turn")
-    # The music's default energy steers the choice of options; only words are asked back.
-    if before is None and kind not in FORMATION_OR_HOLD and not want_only_shape(want) and (
-            margin or goal.energy_words):
+    # The music's default energy steers the choice of options (formations included: a part
+    # that should be lively is no time to stand in a star); only words are asked back, and a
+    # formation's transit is not held to them.
+    if before is None and not want_only_shape(want) and (
+            margin or (goal.energy_words and kind not in FORMATION_OR_HOLD)):
         lo, hi = speed_band(goal.energy, v_max)
         if not lo <= measures.mean_speed <= hi:
             asked = level_name(goal.energy)

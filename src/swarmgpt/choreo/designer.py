@@ -42,6 +42,9 @@ from swarmgpt.music.types import MusicAnalysis
 Modality = Literal["primitives", "waypoints"]
 PrimitiveProtocol = Literal["decision", "actions"]
 SESSION_FORMAT = "swarmgpt.design-session/1"
+#: Longest part of a decision, beats: one eased primitive per part is slow at its ends, so
+#: shorter parts let the speed follow the music more closely.
+DECISION_PART_BEATS = 16
 #: A part may not reuse the primitives of this many parts before it (decision protocol).
 VARIETY_WINDOW = 2
 _TOKENS_PER_ACTION = 110
@@ -249,8 +252,11 @@ class _Composer:
         self.system = prompt.system_prompt(REGISTRY, self.kind, self._example(), self.names)
 
     def _part_beats(self) -> int:
-        """Longest part, beats: waypoint answers grow with the swarm, so their parts shrink
+        """Longest part, beats (decisions: :data:`DECISION_PART_BEATS`); waypoint answers grow
+        with the swarm, so their parts shrink
         until an answer is about :data:`WAYPOINT_ANSWER_TOKENS` long (at least one row)."""
+        if self.kind == "decision":
+            return DECISION_PART_BEATS
         if self.kind != "waypoints":
             return MAX_PART_BEATS
         every = grid_step(self.analysis.beat_times)
