@@ -543,13 +543,21 @@ class Target:
 
     name: str  # energy, motion, avoid, a change measure, limit
     parts: tuple[int, ...]
-    words: str
-    scope_words: str = ""
-    measure: str = ""
-    direction: int = 0
-    level: float = 0.0
-    primitives: tuple[str, ...] = ()
-    value: float = 0.0
+    intent: Intent
+    words: str  # the intent's words, joined with those of equal intents ("calm, floating")
+
+    def __getattr__(self, field: str) -> Any:  # measure, direction, level, primitives, value
+        return getattr(self.intent, field)
+
+    @property
+    def scope_words(self) -> str:
+        return self.intent.scope.words
+
+    def same(self, other: "Target") -> bool:
+        """Whether two targets ask the same of the same parts (whatever their words)."""
+        a, b = self.intent, other.intent
+        return (self.name, self.parts, a.measure, a.direction, a.level, a.primitives, a.value) == \
+            (other.name, other.parts, b.measure, b.direction, b.level, b.primitives, b.value)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -680,7 +688,7 @@ def make_brief(request: str, analysis: Any, spans: Sequence[tuple[int, int]], la
     def add(target: Target) -> None:
         """A target, or its words joined to an equal one ("calm, floating opening")."""
         for k, other in enumerate(targets):
-            if dataclasses.replace(other, words=target.words) == target:
+            if other.same(target):
                 targets[k] = dataclasses.replace(other, words=f"{other.words}, {target.words}")
                 return
         targets.append(target)
@@ -696,25 +704,24 @@ def make_brief(request: str, analysis: Any, spans: Sequence[tuple[int, int]], la
         if intent.kind == "energy" and not refining:
             for k in parts:
                 energy[k], energy_words[k] = intent.level, intent.words
-            add(Target("energy", parts, intent.words, intent.scope.words, level=intent.level))
+            add(Target("energy", parts, intent, intent.words))
         elif intent.kind == "energy":  # a refinement: calmer/livelier than now
             direction = -1 if intent.level < 0.5 else 1
             if not any(t.name == "speed" and set(t.parts) & set(parts) for t in targets):
                 for k in parts:
                     changes[k].setdefault("speed", direction)
-                add(Target("speed", parts, intent.words, intent.scope.words, "speed", direction))
+                add(Target("speed", parts, dataclasses.replace(intent, kind="change", measure="speed", direction=direction), intent.words))
         elif intent.kind in ("want", "avoid"):
             for k in parts:
                 if intent.kind == "want" and intent.primitives not in want[k]:
                     want[k].append(intent.primitives)
                 if intent.kind == "avoid":
                     avoid[k].update(intent.primitives)
-            add(Target("motion" if intent.kind == "want" else "avoid", parts, intent.words,
-                       intent.scope.words, primitives=intent.primitives))
+            add(Target("motion" if intent.kind == "want" else "avoid", parts, intent, intent.words))
         elif intent.kind == "change" and refining:
             for k in parts:
                 changes[k][intent.measure] = intent.direction
-            add(Target(intent.measure, parts, intent.words, intent.scope.words, intent.measure, intent.direction))
+            add(Target(intent.measure, parts, intent, intent.words))
         elif intent.kind == "change" and intent.measure == "speed":  # "fast spirals" in a first design
             level = LEVELS["explosive"] if intent.direction > 0 else LEVELS["calm"]
             for k in parts:
@@ -733,7 +740,7 @@ def make_brief(request: str, analysis: Any, spans: Sequence[tuple[int, int]], la
                         changes[k].setdefault("speed", 1)
                     else:
                         energy[k], energy_words[k] = level, intent.words
-            add(Target("limit", parts, intent.words, intent.scope.words, intent.measure, value=min(intent.value, top or intent.value)))
+            add(Target("limit", parts, dataclasses.replace(intent, value=min(intent.value, top or intent.value)), intent.words))
     if refining:
         for k in range(n):
             # a part the words name only through avoid/want keeps its energy from now

@@ -200,17 +200,7 @@ def part_prompt(analysis: MusicAnalysis, config: SwarmConfig, part: Part, n_part
         lines.append(f"Answer the positions at beats {', '.join(map(str, part.grid[1:]))}.")
     elif protocol == "actions":
         lines.append(f"Answer actions covering beats {part.start_beat} to {part.end_beat}.")
-    if allowed is not None:
-        lines.append("Primitives allowed in this part: " + ", ".join(allowed) + ".")
-    if brief:
-        lines.append(f"This part must be: {brief}.")
-    if history:
-        lines.append("Earlier requests: " + " | ".join(history))
-    if current is not None:
-        lines.append("Current design of this part: " + current)
-        lines.append(f"Change it as asked: {request}")
-    else:
-        lines.append(f"The audience asked for: {request}")
+    lines += _wishes(request, history, current, allowed, brief)
     return "\n".join(lines)
 
 
@@ -227,6 +217,13 @@ def _decision_lines(analysis: MusicAnalysis, part: Part, n_parts: int, positions
              f"novelty {_number(float(analysis.beat_novelty[beats].mean()))}, chords "
              f"{chord_reading(analysis.beat_chords[beats])}.",
              "The drones at beat " + str(part.start_beat) + ": " + swarm_state(positions, "decision")]
+    return lines + _wishes(request, history, current, allowed, brief)
+
+
+def _wishes(request: str, history: Sequence[str], current: str | None, allowed: Sequence[str] | None,
+            brief: str) -> list[str]:
+    """The end of a part's message: what may be used, what the brief asks, and the words."""
+    lines = []
     if allowed is not None:
         lines.append("Primitives allowed in this part: " + ", ".join(allowed) + ".")
     if brief:
