@@ -8,7 +8,8 @@ measured on the rendered reference with :mod:`swarmgpt.choreo.measures` (the sam
 both revisions):
 
 * ``music``: neutral prompt per song: mean speed, Spearman rank correlation of speed against
-  loudness over the song's sixths, design time; ``lively_vs_slow`` speed ratio.
+  loudness over the song's sixths (and over its parts: sections, long ones cut at 32 beats),
+  design time; ``lively_vs_slow`` speed ratio.
 * ``calm_explosive``: "calm opening, explosive chorus" on the demo song: chorus / opening speed.
 * ``demo``: the demo prompt: primitives and speeds in the chorus.
 * ``named``: held-out paraphrases naming a motion and a part, as first designs: share with the
@@ -117,11 +118,15 @@ def music_row(rev: Revision, name: str, path: Path, n: int = 10) -> dict:
     reference = rev.render(result.choreography, analysis, config)
     speeds = [m.mean_speed for m in sixths(reference, analysis.duration)]
     loud = sixth_loudness(analysis)
+    spans = spans_of(analysis)
+    part_speeds = [m.mean_speed for m in measure_reference(reference, analysis.beat_times, spans)]
+    part_loud = [mean_dbfs(analysis.beat_dbfs[a:b + 1]) for a, b in spans]
     return {"song": name, "tempo_bpm": round(analysis.tempo_bpm, 1), "design_seconds": round(seconds, 1),
             "mean_speed": round(float(np.linalg.norm(reference.vel, axis=-1)[:, reference.t >= 0].mean()), 3),
             "sixth_speeds": [round(v, 3) for v in speeds], "sixth_dbfs": [round(v, 1) for v in loud],
             "loudness_range_db": round(float(np.ptp(loud)), 1),
             "speed_loudness_rank_correlation": round(rank_correlation(speeds, loud), 3),
+            "part_speed_loudness_rank_correlation": round(rank_correlation(part_speeds, part_loud), 3),
             "primitives": [a.primitive for a in result.choreography.actions]}
 
 

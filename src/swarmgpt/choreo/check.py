@@ -26,8 +26,9 @@ FORMATION_OR_HOLD = ("formation", "hold")
 #: Primitives named for turning: asked for, they must visibly turn (this circling share).
 TURNING = frozenset({"rotate", "spiral", "spiral_speed", "helix", "twister"})
 VISIBLE_TURN = 0.3
-#: An option whose end state fills more than this share of the room's width is ranked down:
-#: the parts after it would have no room left to move.
+#: An option whose end state fills more than this share of the room's width (or whose mean
+#: height is above this share of its height) is ranked down: the parts after it would have no
+#: room left to move.
 ROOM_SHARE = 0.6
 
 
@@ -141,7 +142,8 @@ def _miss(goal: Goal, option: Option, before: Measures | None, v_max: float) -> 
 
 def choose(options: Sequence[Option], kinds: dict[str, str], goal: Goal, before: Measures | None,
            v_max: float, want: tuple[str, ...], recent: Sequence[str], old_end: np.ndarray | None = None,
-           allowed: set[str] | None = None, room: np.ndarray | None = None) -> tuple[list[Option], bool]:
+           allowed: set[str] | None = None,
+           room: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[list[Option], bool]:
     """The options to offer for one piece of a part, best first, and whether they all meet
     the goal (False: none does; the closest are offered and the report will say so).
 
@@ -151,7 +153,8 @@ def choose(options: Sequence[Option], kinds: dict[str, str], goal: Goal, before:
         old_end: where the current version's part ends, shape (n, 3), m: among equally good
             options, those ending there keep the parts after it as they were.
         allowed: only these primitives (less variety), or None.
-        room: the room's size, shape (3,), m: options that end filling it are ranked down.
+        room: the room's corners (lo, hi), each shape (3,), m: options that end filling its
+            width or near its ceiling are ranked down (the parts after them need room).
     """
     pool = [o for o in options if o.primitive not in goal.avoid]
     if allowed:
@@ -170,7 +173,11 @@ def choose(options: Sequence[Option], kinds: dict[str, str], goal: Goal, before:
 
     def rank(o: Option) -> float:
         end = 0.0 if old_end is None else float(np.abs(o.end - old_end).max())
-        crowded = 0.0 if room is None else float(np.max(np.maximum(np.ptp(o.end, axis=0)[:2] / room[:2] - ROOM_SHARE, 0.0)))
+        crowded = 0.0
+        if room is not None:
+            size = room[1] - room[0]
+            crowded = float(np.max(np.maximum(np.ptp(o.end, axis=0)[:2] / size[:2] - ROOM_SHARE, 0.0)))
+            crowded += max(float((o.end[:, 2].mean() - room[0][2]) / size[2]) - ROOM_SHARE, 0.0)
         return _miss(goal, o, before, v_max) + 0.05 * end + 2.0 * crowded
 
     good = [o for o in pool if fits(o)]

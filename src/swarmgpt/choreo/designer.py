@@ -297,7 +297,7 @@ class _Composer:
         kinds = {name: REGISTRY[name].kind for name in self.names}
         offered, fits = check.choose(found, kinds, goal, before, self.config.limits.v_max, want,
                                      recent[-VARIETY_WINDOW:], old_end, allowed,
-                                     self.config.arena.hi - self.config.arena.lo)
+                                     (self.config.arena.lo, self.config.arena.hi))
         menu: dict[str, list[dict[str, Any]]] = {}
         for option in offered:
             menu.setdefault(option.primitive, []).append(option.params)
