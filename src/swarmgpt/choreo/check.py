@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -143,7 +143,8 @@ def _miss(goal: Goal, option: Option, before: Measures | None, v_max: float) -> 
 def choose(options: Sequence[Option], kinds: dict[str, str], goal: Goal, before: Measures | None,
            v_max: float, want: tuple[str, ...], recent: Sequence[str], old_end: np.ndarray | None = None,
            allowed: set[str] | None = None,
-           room: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[list[Option], bool]:
+           room: tuple[np.ndarray, np.ndarray] | None = None,
+           flies: Callable[[Option], bool] | None = None) -> tuple[list[Option], bool]:
     """The options to offer for one piece of a part, best first, and whether they all meet
     the goal (False: none does; the closest are offered and the report will say so).
 
@@ -155,6 +156,8 @@ def choose(options: Sequence[Option], kinds: dict[str, str], goal: Goal, before:
         allowed: only these primitives (less variety), or None.
         room: the room's corners (lo, hi), each shape (3,), m: options that end filling its
             width or near its ceiling are ranked down (the parts after them need room).
+        flies: the exact check an option must pass to be offered (the screen is coarse; this
+            runs only on the few offered).
     """
     pool = [o for o in options if o.primitive not in goal.avoid]
     if allowed:
@@ -184,7 +187,7 @@ def choose(options: Sequence[Option], kinds: dict[str, str], goal: Goal, before:
     ranked = sorted(good or pool, key=rank)
     offered, per = [], Counter()
     for option in ranked:
-        if per[option.primitive] < PER_PRIMITIVE:
+        if per[option.primitive] < PER_PRIMITIVE and (flies is None or flies(option)):
             offered.append(option)
             per[option.primitive] += 1
         if len(offered) == OFFERED:

@@ -28,7 +28,7 @@ import numpy as np
 from swarmgpt.choreo import check, feedback, prompt
 from swarmgpt.choreo.backends import Backend, Message
 from swarmgpt.choreo.brief import Brief, Goal, make_brief
-from swarmgpt.choreo.levels import Option, decision_primitives, part_options
+from swarmgpt.choreo.levels import Option, decision_primitives, flies_exactly, part_options
 from swarmgpt.choreo.measures import Measures, measure_reference, primitives_in, same_motion
 from swarmgpt.choreo.parts import (MAX_PART_BEATS, Part, analysis_until, grid_step, parts_of_actions,
                                    plan_parts, split_part)
@@ -293,11 +293,13 @@ class _Composer:
         """Decision protocol: the options offered for this part (flyable, within its goal where
         any is), as {primitive: [parameter sets]}; the options themselves; and whether they meet
         the goal."""
-        found = part_options(REGISTRY, self.names, start, self.duration(part), self.config)
+        duration = self.duration(part)
+        found = part_options(REGISTRY, self.names, start, duration, self.config)
         kinds = {name: REGISTRY[name].kind for name in self.names}
         offered, fits = check.choose(found, kinds, goal, before, self.config.limits.v_max, want,
                                      recent[-VARIETY_WINDOW:], old_end, allowed,
-                                     (self.config.arena.lo, self.config.arena.hi))
+                                     (self.config.arena.lo, self.config.arena.hi),
+                                     lambda o: flies_exactly(REGISTRY[o.primitive], o.params, start, duration, self.config))
         menu: dict[str, list[dict[str, Any]]] = {}
         for option in offered:
             menu.setdefault(option.primitive, []).append(option.params)

@@ -170,6 +170,18 @@ def evaluate(primitive: Any, values: Mapping[str, Any], start: np.ndarray, durat
     return Option(primitive.name, dict(values), measure(pos, vel), pos[:, -1])
 
 
+def flies_exactly(primitive: Any, values: Mapping[str, Any], start: np.ndarray, duration: float,
+                  config: SwarmConfig) -> bool:
+    """The validator's check of one option: limits at 100 Hz on every drone, and the room."""
+    try:
+        limits = primitive.implied_limits(start, duration, values, config)
+    except PrimitiveFailure:
+        return False
+    room = getattr(config, "flight_arena", config.arena)
+    return bool(np.all(limits.peak_speed <= config.limits.v_max) and np.all(limits.peak_acceleration <= config.limits.a_max)
+                and np.all(limits.low >= room.lo) and np.all(limits.high <= room.hi))
+
+
 def part_options(registry: Mapping[str, Any], names: Sequence[str], start: np.ndarray,
                  duration: float, config: SwarmConfig) -> list[Option]:
     """Every flyable option of the primitives ``names`` for a part: each primitive at its
