@@ -163,7 +163,8 @@ def choose(options: Sequence[Option], kinds: dict[str, str], goal: Goal, before:
     if allowed:
         pool = [o for o in pool if o.primitive in allowed] or pool
     if want:
-        pool = [o for o in pool if o.primitive in want] or pool
+        wanted = [o for o in pool if o.primitive in want]
+        pool = [o for o in wanted if o.primitive not in recent] or wanted or pool
     else:
         fresh = [o for o in pool if o.primitive not in recent]
         pool = fresh or pool
