@@ -492,7 +492,7 @@ THRESHOLDS = {"speed": ("ratio", 1.15, 1 / 1.15), "height": ("delta", 0.2, 0.2),
               "amplitude": ("ratio", 1.2, 1 / 1.2), "variety": ("count", 1, 1)}
 #: Options are chosen with this much margin beyond the asked threshold, so that the rendered
 #: design (joined to its neighbours) still clears it.
-MARGIN = {"ratio": 1.1, "delta": 0.05}
+MARGIN = {"ratio": 1.15, "delta": 0.1}
 MEASURE_OF = {"speed": "mean_speed", "height": "mean_height", "spread": "spread", "circling": "circling",
               "amplitude": "amplitude"}
 #: A part that hardly moves counts as this fast when asked to go faster/slower, m/s.

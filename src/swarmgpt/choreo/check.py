@@ -186,12 +186,14 @@ def choose(options: Sequence[Option], kinds: dict[str, str], goal: Goal, before:
 
     good = [o for o in pool if fits(o)]
     ranked = sorted(good or pool, key=rank)
+    # Nothing meets the goal: offer only the closest, so the model cannot pick a step back.
+    keep = OFFERED if good else 1
     offered, per = [], Counter()
     for option in ranked:
         if per[option.primitive] < PER_PRIMITIVE and (flies is None or flies(option)):
             offered.append(option)
             per[option.primitive] += 1
-        if len(offered) == OFFERED:
+        if len(offered) == keep:
             break
     return offered, bool(good)
 
