@@ -16,7 +16,7 @@ from typing import Any, Callable, Iterator
 
 from swarmgpt import motion, music, safety
 from swarmgpt.config import SwarmConfig
-from swarmgpt.errors import ShowError
+from swarmgpt.errors import ChoreographyError, ShowError
 from swarmgpt.lights import LightStyle, LightTrack, light_track
 from swarmgpt.motion.types import Choreography
 from swarmgpt.music.types import MusicAnalysis
@@ -119,6 +119,53 @@ class _Design:
     design_version: int | None = None
     session: dict[str, Any] | None = None
     brief: dict[str, Any] | None = None
+    #: For a designed show: ask the model again with a request in words (the certificate's
+    #: findings); returns the new design, or None when the model changed nothing.
+    redesign: Callable[[str], "_Design | None"] | None = None
+
+
+def safety_request(certificate: Any, analysis: MusicAnalysis) -> str | None:
+    """The certificate's findings during the song as a request to the choreographer, in the
+    person's words and with the numbers: slower, smaller motions where the show failed. None
+    when nothing failed during the song (take-off and landing are the motion stage's)."""
+    end = float(analysis.beat_times[-1])
+    found = sorted((v for v in certificate.violations if 0.0 <= v.t_start <= end), key=lambda v: v.t_start)
+    if not found:
+        return None
+    start = max(0.0, found[0].t_start - 2.0)
+    stop = min(end, max(v.t_end for v in found) + 1.0)
+    reasons = "; ".join(v.message for v in found[:3]) + (f"; and {len(found) - 3} more" if len(found) > 3 else "")
+    return (f"Make it slower, with smaller motions, between {start:.1f} s and {stop:.1f} s, so "
+            f"that it can fly: {reasons}.")
+
+
+def _certified(number: int, design: _Design, analysis: MusicAnalysis, config: SwarmConfig,
+               report: Reporter, timings: dict[str, float]) -> tuple[ShowVersion, _Design]:
+    """Fly a design (with the motion stage's repairs); when it still fails and a model made it,
+    hand the certificate's findings back to the model once and keep the better of the two. The
+    kept version says what was changed and why (``repairs``)."""
+    version = build_version(number, design.choreography, analysis, config, note=design.note,
+                            report=report, timings=timings)
+    request = None if version.report.certified or design.redesign is None else safety_request(version.report, analysis)
+    if request is None:
+        return version, design
+    from swarmgpt.choreo import LLMError
+
+    report("design", 0.0, f"the certificate failed; asking the model: {request}")
+    try:
+        again = design.redesign(request)
+    except (ChoreographyError, LLMError) as exc:
+        report("design", 1.0, f"the model could not change it: {str(exc)[:200]}")
+        return version, design
+    if again is None:
+        return version, design
+    second = build_version(number, again.choreography, analysis, config, note=again.note,
+                           report=report, timings=timings)
+    if _rank(second) >= _rank(version):
+        report("design", 1.0, "the model's change flew no better; the first design stays")
+        return version, design
+    said = f"the model redesigned it after the certificate failed, asked: {request}"
+    return dataclasses.replace(second, repairs=(said, *second.repairs)), again
 
 
 def _create(song: Path, config: SwarmConfig, out: Path, beats: str, report: Reporter,
@@ -129,8 +176,7 @@ def _create(song: Path, config: SwarmConfig, out: Path, beats: str, report: Repo
         analysis = analyse_song(song, beats, report)
     with _timed(timings, "design"):
         first = design(analysis)
-    version = build_version(1, first.choreography, analysis, config, note=first.note,
-                            report=report, timings=timings)
+    version, first = _certified(1, first, analysis, config, report, timings)
     version = dataclasses.replace(version, design_version=first.design_version, brief=first.brief)
     with _timed(timings, "save"):
         report("save", 0.0, f"saving {out}")
@@ -185,6 +231,20 @@ def _report_design(result: Any, report: Reporter) -> None:
         report("design", 1.0, note)
 
 
+def _redesigner(session: Any, backend: Any, note: str, report: Reporter) -> Callable[[str], _Design | None]:
+    """A redesign step for :func:`_certified`: refine ``session`` with a request in words."""
+    from swarmgpt import choreo
+
+    def redesign(request: str) -> _Design | None:
+        result = choreo.refine(session, request, backend, on_attempt=_attempt_reporter(report))
+        _report_design(result, report)
+        if not result.changed:
+            return None
+        return _Design(result.choreography, note, result.version, result.session.to_dict(), result.brief)
+
+    return redesign
+
+
 def create_from_prompt(song: Path, config: SwarmConfig, prompt: str, out: Path, llm: str = "local",
                        model: str | None = None, modality: str = "primitives", seed: int = 0,
                        beats: str = "track", report: Reporter = _silent,
@@ -199,7 +259,8 @@ def create_from_prompt(song: Path, config: SwarmConfig, prompt: str, out: Path, 
                                on_attempt=_attempt_reporter(report))
         _report_design(result, report)
         return _Design(result.choreography, f"design: {prompt}", result.version,
-                       result.session.to_dict(), result.brief)
+                       result.session.to_dict(), result.brief,
+                       redesign=_redesigner(result.session, backend, f"design: {prompt}", report))
 
     return _create(song, config, out, beats, report, timings, ask)
 
@@ -221,11 +282,11 @@ def refine_show(folder: Path, message: str, llm: str = "local", model: str | Non
     if show.current.design_version is not None:
         session.revert(show.current.design_version)
 
+    backend = choreo.backend_from_spec(llm, model)
     with _timed(timings, "design"):
         report("design", 0.0, f"refining: {message}")
         try:
-            result = choreo.refine(session, message, choreo.backend_from_spec(llm, model),
-                                   on_attempt=_attempt_reporter(report))
+            result = choreo.refine(session, message, backend, on_attempt=_attempt_reporter(report))
         except choreo.DesignFailed:
             save_session(show, session.to_dict())  # the failed exchange stays in the conversation
             raise
@@ -236,10 +297,13 @@ def refine_show(folder: Path, message: str, llm: str = "local", model: str | Non
         report("save", 1.0, f"nothing changed: version {show.current.number} stays current")
         return dataclasses.replace(show, current=dataclasses.replace(show.current, brief=result.brief))
 
-    version = build_version(next_version_number(show), result.choreography, show.analysis, show.config,
-                            note=f"refine: {message}", report=report, timings=timings)
-    version = dataclasses.replace(version, design_version=result.version, brief=result.brief)
-    show = add_version(show, version, session=result.session.to_dict())
+    note = f"refine: {message}"
+    design = _Design(result.choreography, note, result.version, result.session.to_dict(), result.brief,
+                     redesign=_redesigner(result.session, backend, note, report))
+    version, design = _certified(next_version_number(show), design, show.analysis, show.config,
+                                 report, timings)
+    version = dataclasses.replace(version, design_version=design.design_version, brief=design.brief)
+    show = add_version(show, version, session=design.session)
     report("save", 1.0, f"version {version.number}")
     return show
 
