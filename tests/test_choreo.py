@@ -465,3 +465,15 @@ def test_every_answer_is_observed_as_it_arrives(song, trio):
     design(song, trio, "x", backend, protocol="actions",
            on_attempt=lambda attempt, n_parts: seen.append((attempt.ok, n_parts, len(backend.requests))))
     assert seen == [(False, 1, 1), (True, 1, 2)]  # each reported before the next request
+
+
+def test_an_option_ends_with_every_drone_though_screened_on_fewer():
+    """Options are measured on at most SCREEN_DRONES drones, but a refinement compares where
+    they leave the whole swarm with the current design (a 50-drone refinement crashed on it)."""
+    from swarmgpt.choreo import levels
+    from swarmgpt.motion import REGISTRY
+
+    config = load_config(drones=50)
+    assert config.n_drones > levels.SCREEN_DRONES
+    option = levels.evaluate(REGISTRY["rotate"], {"angle_deg": 30, "axis": "z"}, config.positions, 8.0, config)
+    assert option.end.shape == (50, 3)

@@ -154,9 +154,10 @@ def evaluate(primitive: Any, values: Mapping[str, Any], start: np.ndarray, durat
     # three evaluations): a screen, the validator checks the chosen option exactly.
     t = np.linspace(0.0, duration, _samples(duration))
     pos = path.position(t)
-    room = getattr(config, "flight_arena", config.arena)
+    room = config.flight_arena
     if np.any(pos.min(axis=(0, 1)) < room.lo) or np.any(pos.max(axis=(0, 1)) > room.hi):
         return None
+    end = pos[:, -1]  # every drone's: what a refinement compares with the current design's end
     pos = pos[screened(pos)]
     vel = np.gradient(pos, t, axis=1)
     acc = np.gradient(vel, t, axis=1)
@@ -167,7 +168,7 @@ def evaluate(primitive: Any, values: Mapping[str, Any], start: np.ndarray, durat
              and np.linalg.norm(acc, axis=-1).max() <= config.limits.a_max * (1 - LIMIT_MARGIN))
     if not flies:
         return None
-    return Option(primitive.name, dict(values), measure(pos, vel), pos[:, -1])
+    return Option(primitive.name, dict(values), measure(pos, vel), end)
 
 
 def flies_exactly(primitive: Any, values: Mapping[str, Any], start: np.ndarray, duration: float,
