@@ -29,8 +29,7 @@ from pathlib import Path
 os.environ.setdefault("SCIPY_ARRAY_API", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the test songs
 
-from swarmgpt import music, pipeline  # noqa: E402
-from swarmgpt.config import load_config  # noqa: E402
+from swarmgpt import music  # noqa: E402
 
 PROMPTS = (
     "A calm, floating opening; build up through the verse; an explosive chorus with spirals and "

@@ -635,13 +635,11 @@ def resolve_scope(spec: ScopeSpec, analysis: Any, spans: Sequence[tuple[int, int
         return _overlapping(times, duration / 3, 2 * duration / 3) or (n // 2,)
     if spec.kind in ("opening", "ending"):
         k = 0 if spec.kind == "opening" else n - 1
-        same = [j for j in everything if labels[j] == labels[k]]
         run = [k]
         step = 1 if k == 0 else -1
         while 0 <= run[-1] + step < n and labels[run[-1] + step] == labels[k] and \
                 abs(times[run[-1] + step, 1 if step > 0 else 0] - times[k, 0 if step > 0 else 1]) <= duration / 4:
             run.append(run[-1] + step)
-        del same
         return tuple(sorted(run))
     if spec.kind == "named":
         if spec.name.isdigit():
