@@ -121,10 +121,15 @@ def test_zig_zag_swings_neighbours_apart_and_returns(config, analysis):
     peak = np.abs(displacement[:, :, 1]).max(axis=1)
     np.testing.assert_allclose(peak, offset, atol=1e-4)
     np.testing.assert_allclose(np.abs(displacement[:, :, 2]).max(axis=1), dz, atol=1e-4)
-    rank = np.lexsort((config.positions[:, 1], config.positions[:, 0]))
-    first = np.argmax(np.abs(displacement[rank[0], :, 1]))
-    signs = np.sign(displacement[rank, first, 1])
-    assert np.all(signs[::2] == signs[0]) and np.all(signs[1::2] == -signs[0])
+    _, column = np.unique(np.round(config.positions[:, 0], 2), return_inverse=True)
+    first = np.argmax(np.abs(displacement[0, :, 1]))
+    signs = np.sign(displacement[:, first, 1])
+    # Neighbouring columns swing apart; a column moves as one, so no two drones close in.
+    assert np.all(signs == np.where(column % 2 == column[0] % 2, signs[0], -signs[0]))
+    assert len(set(column.tolist())) > 1
+    gaps = np.linalg.norm((ref.pos[:, None] - ref.pos[None]) / config.theta, axis=-1)
+    gaps[np.arange(10), np.arange(10)] = np.inf
+    assert gaps.min() > 1.2
 
 
 def wave_expectation(start, t, duration, mu1, mu2, amplitude, speed, phase_deg, spacing):

@@ -33,7 +33,7 @@ def act(primitive, start, end, drones="all", **params):
 
 SHOW = [act("form_circle", 2, 10, height_m=1.2), act("rotate", 10, 18, angle_deg=90),
         act("spiral", 18, 34, turns=0.5, radius_factor=1.3), act("wave", 36, 52, mu1=2),
-        act("helix", 52, 60, drones=[0, 2, 4], turns=0.25, rise_m=0.3), act("move_z", 56, 60, drones=[1], dz_m=0.3)]
+        act("helix", 52, 60, drones=[0, 2, 4], turns=0.25, rise_m=0.3), act("move_z", 56, 60, drones=[1], dz_m=-0.3)]
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,8 @@ import numpy as np
 
 from swarmgpt.choreo.measures import Measures, measure
 from swarmgpt.config import SwarmConfig
-from swarmgpt.motion import PrimitiveFailure
+from swarmgpt.motion import PrimitiveFailure, leaves_room
+from swarmgpt.motion.path import path_limits
 
 #: Evenly spaced candidates over a parameter's range, besides multiples of its example value.
 SPREAD = 7
@@ -158,6 +159,8 @@ def evaluate(primitive: Any, values: Mapping[str, Any], start: np.ndarray, durat
     if np.any(pos.min(axis=(0, 1)) < room.lo) or np.any(pos.max(axis=(0, 1)) > room.hi):
         return None
     end = pos[:, -1]  # every drone's: what a refinement compares with the current design's end
+    if not leaves_room(end, config.theta):
+        return None
     pos = pos[screened(pos)]
     vel = np.gradient(pos, t, axis=1)
     acc = np.gradient(vel, t, axis=1)
@@ -173,14 +176,17 @@ def evaluate(primitive: Any, values: Mapping[str, Any], start: np.ndarray, durat
 
 def flies_exactly(primitive: Any, values: Mapping[str, Any], start: np.ndarray, duration: float,
                   config: SwarmConfig) -> bool:
-    """The validator's check of one option: limits at 100 Hz on every drone, and the room."""
+    """The validator's check of one option: limits at 100 Hz on every drone, the room, and room
+    between the drones at its end."""
     try:
-        limits = primitive.implied_limits(start, duration, values, config)
+        path = primitive.plan(start, duration, values, config)
     except PrimitiveFailure:
         return False
+    limits = path_limits(path)
     room = config.flight_arena
     return bool(np.all(limits.peak_speed <= config.limits.v_max) and np.all(limits.peak_acceleration <= config.limits.a_max)
-                and np.all(limits.low >= room.lo) and np.all(limits.high <= room.hi))
+                and np.all(limits.low >= room.lo) and np.all(limits.high <= room.hi)
+                and leaves_room(path.end(), config.theta))
 
 
 def part_options(registry: Mapping[str, Any], names: Sequence[str], start: np.ndarray,

@@ -11,6 +11,7 @@ Public API::
     render(choreography, analysis, config, rate_hz=None)  # -> Reference (the song, in the air)
     ground_to_ground(reference, config)              # -> Reference from liftoff to touchdown
     repair(choreography, findings, analysis, config)  # -> Repair (more beats where it failed) | None
+    leaves_room(points, theta)                       # every pair keeps the clearance an action's end needs
 """
 
 from swarmgpt.motion.flight import ground_to_ground
@@ -18,7 +19,8 @@ from swarmgpt.motion.path import PrimitiveFailure
 from swarmgpt.motion.registry import REGISTRY, Param, Primitive, registry_for
 from swarmgpt.motion.render import render
 from swarmgpt.motion.repair import Repair, repair
+from swarmgpt.motion.separation import leaves_room
 from swarmgpt.motion.validate import ActionLimits, implied_limits, load_choreography, parse_choreography
 
 __all__ = ["REGISTRY", "Param", "Primitive", "PrimitiveFailure", "ActionLimits", "ground_to_ground", "implied_limits",
-           "load_choreography", "parse_choreography", "registry_for", "render", "Repair", "repair"]
+           "leaves_room", "load_choreography", "parse_choreography", "registry_for", "render", "Repair", "repair"]

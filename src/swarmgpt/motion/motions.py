@@ -186,11 +186,14 @@ def plan_twister(start, duration, params, config, drones) -> Path:
 
 
 def plan_zig_zag(start, duration, params, config, drones) -> Path:
-    """Neighbours (ranked along x, then y) swing in opposite directions ``steps`` times, by
-    ``offset_m`` sideways (y) and ``height_offset_m`` vertically, and end where they began."""
-    rank = np.lexsort((start[:, 1], start[:, 0]))
-    sign = np.empty(start.shape[0])
-    sign[rank] = np.where(np.arange(start.shape[0]) % 2 == 0, 1.0, -1.0)
+    """Neighbouring columns (drones ranked by x, those at one x to the centimetre sharing a
+    column) swing in opposite directions ``steps`` times, by ``offset_m`` sideways (y) and
+    ``height_offset_m`` vertically, and end where they began.
+
+    A column moves as one: alternating along y instead would swing drones one behind the other
+    in a grid into each other (0.6 m apart, 0.3 m each way)."""
+    _, column = np.unique(np.round(start[:, 0], 2), return_inverse=True)
+    sign = np.where(column % 2 == 0, 1.0, -1.0)
     swing = np.array([0.0, params["offset_m"], params["height_offset_m"]])
     steps = params["steps"]
 

@@ -2,7 +2,8 @@
 
 ``parse_choreography`` checks the structure (keys, types, beats, drones, parameters against the
 registry), then plans the valid actions in order and checks what they ask of the drones (speed,
-acceleration, arena, formations that cannot be built). It collects every problem before raising,
+acceleration, arena, formations that cannot be built, drones left inside each other's envelope:
+:mod:`swarmgpt.motion.separation`). It collects every problem before raising,
 so a language model can fix them all in one go.
 """
 
@@ -21,8 +22,9 @@ from swarmgpt.config import SwarmConfig
 from swarmgpt.errors import ChoreographyError
 from swarmgpt.motion.path import path_limits
 from swarmgpt.motion.registry import Primitive, json_repr, registry_for
-from swarmgpt.motion.timeline import (PlannedAction, WaypointTimeline, action_drones, plan_actions,
-                                      waypoint_knots)
+from swarmgpt.motion.separation import separation_problems
+from swarmgpt.motion.timeline import (ActionTimeline, PlannedAction, WaypointTimeline, action_drones,
+                                      plan_actions, waypoint_knots)
 from swarmgpt.motion.types import Action, Choreography, Waypoint
 from swarmgpt.music.types import MusicAnalysis
 
@@ -233,6 +235,8 @@ def _parse_actions(data: Any, analysis: MusicAnalysis, config: SwarmConfig, prob
         problems.append(f"action {index} ({action.primitive}) {_beats_text(action)}: {message}")
     for item in planned:
         problems.extend(_limit_problems(item, config))
+    timeline = ActionTimeline(np.asarray(config.positions, dtype=float), tuple(planned))
+    problems.extend(separation_problems(timeline, analysis.beat_times, show_end(analysis), config))
     return tuple(a for _, a in parsed if a is not None)
 
 
