@@ -8,11 +8,15 @@ per size, mean seconds per stage). With ``--baseline REV`` the same runs go thro
 as it was at git revision REV too (bench/baseline.py), in the same process, and the summary
 compares the two.
 
-Songs: the bundled demo song and songs of contrasting character rendered from MIDI through
-fluidsynth (tests/songs.py: ``dance_128`` lively, ``ballad_72`` slow).
+Songs: the bundled demo song, ``demo_3min`` (the demo song played three times over, 3.4 minutes:
+the issue's "3-minute, 200-drone show from prompt to certified"), and songs of contrasting
+character rendered from MIDI through fluidsynth (tests/songs.py: ``dance_128`` lively,
+``ballad_72`` slow). ``--baseline-sizes`` limits the baseline to some sizes (a baseline that
+needs half an hour per 50-drone show would not fit a session).
 
     .venv/bin/python bench/pipeline.py --sizes 10 50 200 --prompts 3 --songs demo dance_128 ballad_72
     .venv/bin/python bench/pipeline.py --sizes 10 --prompts 1 --songs demo --baseline 770bcc4
+    .venv/bin/python bench/pipeline.py --sizes 200 --prompts 1 --songs demo_3min
 """
 
 from __future__ import annotations
@@ -42,9 +46,23 @@ PROMPTS = (
 def song_path(name: str) -> Path:
     if name == "demo":
         return music.demo_song_path()
+    if name == "demo_3min":
+        return _looped(music.demo_song_path(), times=3)
     import songs  # tests/songs.py: MIDI written by the project, rendered through fluidsynth
 
     return songs.render(songs.SONGS[name]())
+
+
+def _looped(song: Path, times: int) -> Path:
+    """``song`` played ``times`` times in a row, as a WAV file in the temp folder."""
+    import numpy as np
+    import soundfile
+
+    out = Path(tempfile.gettempdir()) / f"{song.stem}-x{times}.wav"
+    if not out.exists():
+        audio, rate = soundfile.read(song, always_2d=True)
+        soundfile.write(out, np.concatenate([audio] * times), rate)
+    return out
 
 
 def run(package, song: Path, drones: int, prompt: str, seed: int) -> dict:
@@ -100,6 +118,8 @@ def main() -> None:
     parser.add_argument("--prompts", type=int, default=len(PROMPTS), help="how many of the prompts")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--baseline", default=None, help="git revision to run side by side")
+    parser.add_argument("--baseline-sizes", nargs="+", type=int, default=None,
+                        help="swarm sizes the baseline runs at too (default: all of --sizes)")
     args = parser.parse_args()
 
     import swarmgpt
@@ -115,6 +135,8 @@ def main() -> None:
         for drones in args.sizes:
             for prompt in PROMPTS[:args.prompts]:
                 for name, package in packages.items():
+                    if name != "today" and args.baseline_sizes and drones not in args.baseline_sizes:
+                        continue
                     result = {"song": song, "drones": drones, "prompt": prompt[:40],
                               **run(package, path, drones, prompt, args.seed)}
                     results[name].append(result)

@@ -182,8 +182,8 @@ def test_two_drones_at_the_same_point(analysis, config):
     assert found == ["waypoint at beat 4: drones 1 and 3 are both sent to [-0.3, -0.6, 1.0]"]
     rows[3] = rows[1] + [0, -0.2, 0]
     found = problems({"waypoints": [wp(4, rows)]}, analysis, config)
-    assert found == ["waypoint at beat 4: drones 1 and 3 are 0.20 m apart, inside each other's envelope "
-                     "(scaled distance 0.80 < 1; radii [0.125, 0.125, 0.3] m)"]
+    assert found == ["waypoint at beat 4: drones 1 and 3 are 0.20 m apart, too close at a beat "
+                     "(scaled distance 0.80 < 1.2; radii [0.125, 0.125, 0.3] m)"]
 
 
 def test_waypoint_outside_the_arena(analysis, config):

@@ -22,7 +22,7 @@ from swarmgpt.config import SwarmConfig
 from swarmgpt.errors import ChoreographyError
 from swarmgpt.motion.path import path_limits
 from swarmgpt.motion.registry import Primitive, json_repr, registry_for
-from swarmgpt.motion.separation import separation_problems
+from swarmgpt.motion.separation import BEAT_CLEARANCE, close_pairs, separation_problems
 from swarmgpt.motion.timeline import (ActionTimeline, PlannedAction, WaypointTimeline, action_drones,
                                       plan_actions, waypoint_knots)
 from swarmgpt.motion.types import Action, Choreography, Waypoint
@@ -280,17 +280,16 @@ def _check_row(positions: np.ndarray, label: str, config: SwarmConfig, problems:
                         f"{list(config.flight_arena.min)}..{list(config.flight_arena.max)}{more}")
     if positions.shape[0] < 2:
         return
-    scaled = np.linalg.norm((positions[:, None, :] - positions[None, :, :]) / config.theta, axis=-1)
-    i, j = np.nonzero(np.triu(scaled < 1.0, k=1))
-    for a, b in list(zip(i.tolist(), j.tolist()))[:PAIRS_SHOWN]:
+    pairs, scaled = close_pairs(positions, config.theta, BEAT_CLEARANCE)
+    for (a, b), d in list(zip(pairs.tolist(), scaled.tolist()))[:PAIRS_SHOWN]:
         gap = float(np.linalg.norm(positions[a] - positions[b]))
         if gap < 1e-9:
             problems.append(f"{label}: drones {a} and {b} are both sent to {_point(positions[a])}")
         else:
-            problems.append(f"{label}: drones {a} and {b} are {gap:.2f} m apart, inside each other's envelope "
-                            f"(scaled distance {scaled[a, b]:.2f} < 1; radii {list(config.radii)} m)")
-    if i.size > PAIRS_SHOWN:
-        problems.append(f"{label}: {i.size} pairs of drones are inside each other's envelope in all")
+            problems.append(f"{label}: drones {a} and {b} are {gap:.2f} m apart, too close at a beat "
+                            f"(scaled distance {d:.2f} < {BEAT_CLEARANCE}; radii {list(config.radii)} m)")
+    if len(pairs) > PAIRS_SHOWN:
+        problems.append(f"{label}: {len(pairs)} pairs of drones are too close in all")
 
 
 def waypoint_timeline(waypoints: tuple[Waypoint, ...], analysis: MusicAnalysis,
