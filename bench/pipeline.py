@@ -28,6 +28,7 @@ import platform
 import sys
 import tempfile
 import time
+from importlib import import_module
 from pathlib import Path
 
 os.environ.setdefault("SCIPY_ARRAY_API", "1")
@@ -67,12 +68,13 @@ def _looped(song: Path, times: int) -> Path:
 
 def run(package, song: Path, drones: int, prompt: str, seed: int) -> dict:
     """One create; ``package`` is today's swarmgpt or a baseline revision of it."""
-    config = package.config.load_config(drones=drones)
+    config = import_module(f"{package.__name__}.config").load_config(drones=drones)
+    pipeline = import_module(f"{package.__name__}.pipeline")
     timings: dict[str, float] = {}
     started = time.perf_counter()
     with tempfile.TemporaryDirectory() as folder:
         try:
-            show = package.pipeline.create_from_prompt(song, config, prompt, Path(folder) / "show",
+            show = pipeline.create_from_prompt(song, config, prompt, Path(folder) / "show",
                                                        seed=seed, timings=timings)
         except Exception as exc:  # a design that failed is a result too
             return {"error": f"{type(exc).__name__}: {exc}"[:300], "wall_s": round(time.perf_counter() - started, 1)}

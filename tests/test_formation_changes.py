@@ -39,3 +39,24 @@ def test_a_change_between_two_formations_is_certified(first, second, swarm):
     reference = ground_to_ground(render(choreography, analysis, config), config)
     report = certify(filter_reference(reference, config), config, reference)
     assert report.certified, [v.message for v in report.violations]
+
+
+@pytest.mark.slow  # one 50-drone flight, ~20 s
+def test_formations_too_big_at_the_default_spacing_are_drawn_tighter_and_certified():
+    # At 0.6 m a 50-drone circle is 9.6 m across and a star about as wide: more than the grown
+    # 7.2 m arena. Without a size of their own they are drawn tighter, never inside the clearance.
+    config = load_config(drones=50)
+    analysis = analysis_from_beats(np.arange(40) * 0.5, duration=20.0)
+    choreography = parse_choreography({"actions": [
+        {"primitive": "form_circle", "drones": "all", "start_beat": 0, "end_beat": 12, "params": {"height_m": 1.2}},
+        {"primitive": "form_star", "drones": "all", "start_beat": 12, "end_beat": 24, "params": {"height_m": 1.2}},
+        {"primitive": "form_grid", "drones": "all", "start_beat": 24, "end_beat": 36, "params": {"height_m": 1.0}}]},
+        analysis, config)
+    reference = render(choreography, analysis, config)
+    circle = reference.waypoint_pos[:, 1]
+    width = np.ptp(circle[:, 0])
+    assert width <= config.flight_arena.hi[0] - config.flight_arena.lo[0]
+    assert width < 9.0  # drawn tighter than at 0.6 m (9.56 m across)
+    flight = ground_to_ground(reference, config)
+    report = certify(filter_reference(flight, config), config, flight)
+    assert report.certified, [v.message for v in report.violations]

@@ -8,7 +8,8 @@ from swarmgpt.choreo.levels import flies_exactly
 from swarmgpt.config import load_config
 from swarmgpt.errors import ChoreographyError
 from swarmgpt.motion import REGISTRY, leaves_room, parse_choreography, render
-from swarmgpt.motion.separation import BEAT_CLEARANCE, MAX_OVERLAP_S, close_pairs
+from swarmgpt.motion.clearance import BEAT_CLEARANCE, close_pairs
+from swarmgpt.motion.separation import MAX_OVERLAP_S
 from swarmgpt.music.types import analysis_from_beats
 from swarmgpt.safety.problem import solver_settings
 

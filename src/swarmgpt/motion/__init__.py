@@ -19,7 +19,7 @@ from swarmgpt.motion.path import PrimitiveFailure
 from swarmgpt.motion.registry import REGISTRY, Param, Primitive, registry_for
 from swarmgpt.motion.render import render
 from swarmgpt.motion.repair import Repair, repair
-from swarmgpt.motion.separation import leaves_room
+from swarmgpt.motion.clearance import leaves_room
 from swarmgpt.motion.validate import ActionLimits, implied_limits, load_choreography, parse_choreography
 
 __all__ = ["REGISTRY", "Param", "Primitive", "PrimitiveFailure", "ActionLimits", "ground_to_ground", "implied_limits",

@@ -1,9 +1,11 @@
 """Formations: target shapes, optimal assignment of drones to targets, and the transition.
 
 A formation planner builds the shape's points for the group's size (heights absolute, centred on
-x = y = 0), centres it over the group's centroid (moved inward just enough to fit the arena),
-checks that it fits the arena and keeps every pair of drones outside each other's envelope
-(otherwise :class:`PrimitiveFailure` with the numbers: a formation is never squeezed), assigns
+x = y = 0), centres it over the group's centroid (moved inward just enough to fit the arena; a
+formation without a size of its own is drawn tighter when it does not fit at the configured
+spacing, never closer than the clearance an action's end needs), checks that it fits the arena
+and keeps every pair of drones outside each other's envelope (otherwise
+:class:`PrimitiveFailure` with the numbers: a formation is never squeezed), assigns
 drones to points with the Hungarian method on squared distances, and flies each drone to its
 point along a minimum-jerk straight line over the action.
 
@@ -12,6 +14,7 @@ Planners share the signature of :mod:`swarmgpt.motion.motions`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Callable
 
@@ -19,10 +22,13 @@ import numpy as np
 from scipy.optimize import brentq, linear_sum_assignment
 
 from swarmgpt.config import SwarmConfig
+from swarmgpt.motion.clearance import BEAT_CLEARANCE
 from swarmgpt.motion.path import Path, PrimitiveFailure, straight_path
 
 #: Gaps this much smaller than the envelope are rounding, not a violation.
 TOLERANCE = 1e-9
+#: Tries at drawing a formation small enough for the room (sizes are nearly linear in the spacing).
+FIT_ATTEMPTS = 4
 STAR_POINTS = 5
 
 
@@ -262,13 +268,39 @@ def _check_separation(points: np.ndarray, config: SwarmConfig) -> None:
             f"distance {scaled:.2f} < 1; radii {list(config.radii)} m): increase the spacing")
 
 
+def _sized_to_fit(shape: Callable[..., np.ndarray], n: int, params, start: np.ndarray,
+                  config: SwarmConfig) -> np.ndarray:
+    """``shape``'s points fitted to the arena. A formation given no size of its own
+    (``spacing_m`` / ``radius_m`` 0) that does not fit at the configured spacing is drawn
+    tighter, as far as the drones keep :data:`~swarmgpt.motion.clearance.BEAT_CLEARANCE` at its
+    end: a 50-drone circle at 0.6 m is 9.6 m across, one at 0.45 m fits a 7.2 m room."""
+    try:
+        return _fit_to_arena(shape(n, params, config), start, config)
+    except PrimitiveFailure:
+        if params.get("spacing_m") or params.get("radius_m"):
+            raise
+    room = np.subtract(config.flight_arena.hi, config.flight_arena.lo)
+    sized = config
+    for _ in range(FIT_ATTEMPTS):
+        points = shape(n, params, sized)
+        extent = np.ptp(points, axis=0)
+        if np.all(extent <= room + TOLERANCE):
+            break
+        # Sizes grow about linearly with the spacing (a star's tips and a cone's layers do not).
+        sized = dataclasses.replace(sized, spacing=sized.spacing * float(np.min(room / np.maximum(extent, TOLERANCE))) * (1 - 1e-6))
+    points = shape(n, params, sized)
+    if n > 1 and closest_pair(points, config.theta)[2] < BEAT_CLEARANCE:
+        # Too big at the spacing asked, too tight when drawn smaller: say the first.
+        return _fit_to_arena(shape(n, params, config), start, config)
+    return _fit_to_arena(points, start, config)
+
+
 def _formation_planner(shape: Callable[..., np.ndarray], centred: bool = True):
     """A planner that flies the group into ``shape(n, params, config)`` (points, shape (n, 3))."""
 
     def plan(start, duration, params, config, drones) -> Path:
-        points = shape(start.shape[0], params, config)
-        if centred:
-            points = _fit_to_arena(points, start, config)
+        n = start.shape[0]
+        points = _sized_to_fit(shape, n, params, start, config) if centred else shape(n, params, config)
         _check_separation(points, config)
         return straight_path(start, assign(start, points, config.theta), duration)
 

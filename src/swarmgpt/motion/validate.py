@@ -22,7 +22,8 @@ from swarmgpt.config import SwarmConfig
 from swarmgpt.errors import ChoreographyError
 from swarmgpt.motion.path import path_limits
 from swarmgpt.motion.registry import Primitive, json_repr, registry_for
-from swarmgpt.motion.separation import BEAT_CLEARANCE, close_pairs, separation_problems
+from swarmgpt.motion.clearance import BEAT_CLEARANCE, close_pairs
+from swarmgpt.motion.separation import separation_problems
 from swarmgpt.motion.timeline import (ActionTimeline, PlannedAction, WaypointTimeline, action_drones,
                                       plan_actions, waypoint_knots)
 from swarmgpt.motion.types import Action, Choreography, Waypoint
