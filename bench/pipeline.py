@@ -66,6 +66,13 @@ def _looped(song: Path, times: int) -> Path:
     return out
 
 
+def _first_flight_only(pipeline) -> None:
+    """Switch off the pipeline's repair loop: no motion repair, no findings back to the model."""
+    fly = pipeline.build_version
+    pipeline.build_version = lambda *args, **kwargs: fly(*args, **{**kwargs, "max_repairs": 0})
+    pipeline.safety_request = lambda *args, **kwargs: None
+
+
 def run(package, song: Path, drones: int, prompt: str, seed: int) -> dict:
     """One create; ``package`` is today's swarmgpt or a baseline revision of it."""
     config = import_module(f"{package.__name__}.config").load_config(drones=drones)
@@ -122,6 +129,8 @@ def main() -> None:
     parser.add_argument("--baseline", default=None, help="git revision to run side by side")
     parser.add_argument("--baseline-sizes", nargs="+", type=int, default=None,
                         help="swarm sizes the baseline runs at too (default: all of --sizes)")
+    parser.add_argument("--first-flight", action="store_true",
+                        help="no motion repair and no model redesign: is the first design certified?")
     args = parser.parse_args()
 
     import swarmgpt
@@ -131,6 +140,9 @@ def main() -> None:
         from baseline import load_baseline
 
         packages[args.baseline] = load_baseline(args.baseline)
+    if args.first_flight:
+        for package in packages.values():
+            _first_flight_only(import_module(f"{package.__name__}.pipeline"))
     results = {name: [] for name in packages}
     for song in args.songs:
         path = song_path(song)
