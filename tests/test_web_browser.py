@@ -61,7 +61,8 @@ def seek_paused(page, t: float) -> None:
 
 
 def scene_positions(page, n: int) -> np.ndarray:
-    return np.array(page.evaluate(f"[...Array({n}).keys()].map(d => swarmgpt.scenePosition(d))"))
+    """Where the GPU draws the first ``n`` drones, read back from the drone shader, (n, 3) m."""
+    return np.array(page.evaluate("swarmgpt.scenePositions()"))[:n]
 
 
 def test_the_scene_follows_the_audio_clock(tmp_path, browser_page):

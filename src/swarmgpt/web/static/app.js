@@ -401,7 +401,8 @@ function tick(now) {
   viewer.render(clock.t);
   drawTimeline($('timeline'), p, clock.t);
   drawDistance($('distance-plot'), p, clock.t);
-  if (p) $('clock').textContent = `${clock.t.toFixed(1)} s · ${phaseOf(clock.t, p)}`;
+  const shown = p ? `${clock.t.toFixed(1)} s · ${phaseOf(clock.t, p)}` : '';
+  if ($('clock').textContent !== shown) $('clock').textContent = shown; // no layout when unchanged
   requestAnimationFrame(tick);
 }
 $('timeline').onclick = (e) => {
@@ -415,7 +416,7 @@ requestAnimationFrame(tick);
 window.swarmgpt = {
   viewer, state, clock, seek, playFlight,
   sceneTime: () => viewer.time,
-  scenePosition: (d) => viewer.scenePosition(d),
+  scenePositions: () => viewer.scenePositions(),
   showPosition: (d, t) => viewer.positionAt(d, t),
 };
 

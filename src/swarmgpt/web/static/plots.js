@@ -1,7 +1,7 @@
 // 2-D canvases under the scene: the timeline (take-off, sections, chords, beats, where the safety
 // filter intervened, landing) and the minimum-distance plot. Both span the whole flight, from
 // the preview's first frame (t0 < 0 when the drones take off before the song) to its last, and
-// draw a playhead at the flight time.
+// show a playhead at the flight time.
 
 const SECTION_COLOURS = ['#27445e', '#4a3560', '#2f5a3e', '#5e4a27', '#5e2740', '#2b5a5a'];
 const PHASE_COLOUR = 'rgba(120,140,160,0.25)';
@@ -17,31 +17,20 @@ function prepare(canvas) {
   return { ctx, width, height };
 }
 
-// Everything but the playhead is drawn once per preview and canvas size, into an offscreen
-// copy; each frame then copies it and adds the playhead (a big show has thousands of points).
-const backgrounds = new WeakMap();
+// The plot is drawn once per preview and canvas size; the playhead is an element over it
+// (.playhead, the canvas's sibling) moved each frame, so playing redraws no canvas.
+const drawn = new WeakMap();
 function withBackground(canvas, payload, draw, t, x) {
   if (!canvas.clientWidth || !canvas.clientHeight) return; // hidden: nothing to draw
   const key = `${canvas.clientWidth}x${canvas.clientHeight}x${window.devicePixelRatio}`;
-  let cached = backgrounds.get(canvas);
-  if (!cached || cached.payload !== payload || cached.key !== key) {
+  const last = drawn.get(canvas);
+  if (!last || last.payload !== payload || last.key !== key) {
     draw(canvas, payload);
-    const copy = document.createElement('canvas');
-    copy.width = canvas.width;
-    copy.height = canvas.height;
-    copy.getContext('2d').drawImage(canvas, 0, 0);
-    cached = { payload, key, copy };
-    backgrounds.set(canvas, cached);
+    drawn.set(canvas, { payload, key });
   }
-  const ctx = canvas.getContext('2d');
-  ctx.setTransform(1, 0, 0, 1, 0, 0);
-  ctx.clearRect(0, 0, canvas.width, canvas.height);
-  ctx.drawImage(cached.copy, 0, 0);
-  if (!payload) return;
-  const ratio = window.devicePixelRatio || 1;
-  ctx.setTransform(ratio, 0, 0, ratio, 0, 0);
-  ctx.fillStyle = '#4fb3ff';
-  ctx.fillRect(x(t) - 1, 0, 2, canvas.clientHeight);
+  const playhead = canvas.parentElement.querySelector('.playhead');
+  playhead.hidden = !payload;
+  if (payload) playhead.style.transform = `translateX(${(x(t) - 1).toFixed(1)}px)`;
 }
 
 const finite = (v) => Number.isFinite(v);
