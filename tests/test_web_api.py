@@ -352,8 +352,10 @@ def test_export_then_download_each_file_and_the_zip(client, lift):
     table = client.get("/api/shows/lift/exports/setpoints.csv")
     assert table.status_code == 200 and table.text.startswith("t,drone,x,y,z")
     archive = zipfile.ZipFile(io.BytesIO(client.get("/api/shows/lift/exports.zip").content))
-    assert sorted(archive.namelist()) == ["lift-v001-exports/setpoints.csv",
-                                          "lift-v001-exports/show.skyc"]
+    assert sorted(archive.namelist()) == ["lift-exports/export.json", "lift-exports/setpoints.csv",
+                                          "lift-exports/show.skyc"]
+    assert all(f["version"] == 1 and not f["stale"] for f in listed["files"])
+    assert {f["format"] for f in listed["files"]} == {"setpoints", "skyc"}
     skyc = zipfile.ZipFile(io.BytesIO(client.get("/api/shows/lift/exports/show.skyc").content))
     assert "show.json" in skyc.namelist()
 
@@ -423,6 +425,67 @@ def test_a_show_made_by_the_cli_in_the_library_is_listed_and_a_web_show_is_a_cli
     assert result.exit_code in (0, 1, 3), result.output
     assert json.loads(result.output)["safe"] == client.get("/api/shows/from web").json()["certificate"]["safe"]
     assert sorted(p.name for p in library.iterdir()) == [".songs", "from cli", "from web"]
+
+
+def swarmgpt_cli(*args: str):
+    """Run a `swarmgpt` command in this process; returns typer's result."""
+    from typer.testing import CliRunner
+
+    from swarmgpt.cli import _register_commands, app
+
+    _register_commands()
+    return CliRunner().invoke(app, [str(a) for a in args])
+
+
+def test_exports_are_one_folder_for_the_cli_and_the_web_each_file_with_its_version(
+        client, lift, library):
+    from dataclasses import replace
+
+    from swarmgpt.show import add_version
+
+    folder = library / "shows" / "lift"
+    result = swarmgpt_cli("export", folder, "--format", "setpoints")
+    assert result.exit_code == 0, result.output
+    listed = client.get("/api/shows/lift/exports").json()
+    assert [(f["path"], f["format"], f["version"], f["stale"]) for f in listed["files"]] == [
+        ("setpoints.csv", "setpoints", 1, False)]
+    assert client.get("/api/shows/lift/exports/setpoints.csv").text.startswith("t,drone,x,y,z")
+
+    # a new version: the CLI's export of version 1 is still listed, as version 1's
+    show = load_show(folder)
+    add_version(show, replace(show.current, number=2, note="again"))
+    job = client.post("/api/shows/lift/export", json={"formats": ["skyc"]}).json()
+    assert events_of(client, job["id"])[-1]["type"] == "done"
+    listed = client.get("/api/shows/lift/exports").json()
+    assert listed["version"] == 2
+    assert {f["path"]: (f["version"], f["stale"]) for f in listed["files"]} == {
+        "setpoints.csv": (1, True), "show.skyc": (2, False)}
+    assert sorted(p.name for p in (folder / "exports").iterdir()) == [
+        "export.json", "setpoints.csv", "show.skyc"]
+
+
+def test_a_show_the_cli_creates_opens_in_the_web_app_without_building_its_preview(
+        client, library, tmp_path, monkeypatch):
+    choreography = tmp_path / "rotate.json"
+    choreography.write_text(json.dumps(ROTATE))
+    song = click_song(tmp_path / "clicks.wav", duration=6.0)
+    result = swarmgpt_cli("create", song, "--drones", "2", "--choreography", choreography,
+                          "--out", library / "cli")
+    assert result.exit_code in (0, 3), result.output
+    stored = list(library.glob("cli/versions/*/.preview-*.bin.gz"))
+    assert len(stored) == 1
+    written = stored[0].stat().st_mtime_ns
+
+    def no_build(*_):
+        raise AssertionError("the web app built a preview the CLI had written")
+
+    monkeypatch.setattr(preview, "preview_arrays", no_build)
+    assert client.get("/api/shows").json()[0]["name"] == "cli"
+    response = client.get("/api/shows/cli/preview")
+    assert response.status_code == 200, response.text
+    assert response.headers["etag"].strip('"') in stored[0].name
+    assert preview.decode(response.content)["n_drones"] == 2
+    assert stored[0].stat().st_mtime_ns == written
 
 
 def test_a_library_in_the_earlier_layout_is_still_read(tmp_path):

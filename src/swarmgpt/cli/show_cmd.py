@@ -16,6 +16,7 @@ from rich.table import Table
 
 from swarmgpt.config import load_config
 from swarmgpt.errors import SwarmGPTError
+from swarmgpt.web.library import record_exports
 
 if TYPE_CHECKING:  # the stages import JAX and librosa: keep `--help` fast
     from swarmgpt.safety.types import SafetyReport
@@ -39,6 +40,16 @@ def stage_progress() -> Iterator:
             bars.update(tasks[stage], completed=min(max(fraction, 0.0), 1.0), description=message)
 
         yield report
+
+
+def save_preview(folder: Path, report) -> None:
+    """Write the web app's 3-D preview of the show's current version into its folder now, so
+    that `swarmgpt serve` opens the show at once (a big show's takes seconds to build)."""
+    from swarmgpt.web import preview
+
+    report("preview", 0.0, "preparing the web preview")
+    data, _, _ = preview.stored_preview(folder)
+    report("preview", 1.0, f"web preview ready ({len(data) / 1e6:.2f} MB)")
 
 
 def certificate_table(report: SafetyReport, title: str, hints: Sequence[str] = ()) -> Table:
@@ -181,6 +192,7 @@ def create(
             show = pipeline.create_from_prompt(song, cfg, prompt, out, llm=llm or default_llm(),
                                                model=model, modality=modality, seed=seed,
                                                beats=beats, report=report, timings=timings)
+        save_preview(out, report)
     print_summary(show, started, timings)
     exit_for(show.current.report, strict)
 
@@ -204,6 +216,7 @@ def refine(
     with stage_progress() as report:
         show = pipeline.refine_show(folder, message, llm=llm or default_llm(), model=model,
                                     report=report, timings=timings)
+        save_preview(folder, report)
     print_summary(show, started, timings)
     exit_for(show.current.report, strict)
 
@@ -302,6 +315,7 @@ def export(
     with stage_progress() as report:
         result = pipeline.export_show(folder, formats, out, version, report=report,
                                       light_overrides=parse_settings(light, "--light"))
+    record_exports(folder, result.folder, version, result.files)
     print_exports(result)
     if result.polynomial_report is not None:
         exit_for(result.polynomial_report)
@@ -358,11 +372,13 @@ def demo(
     with stage_progress() as report:
         show = pipeline.create_from_prompt(song, cfg, prompt, out, llm=llm or default_llm(), model=model,
                                            report=report, timings=timings)
+        save_preview(out, report)
         stage_started = time.perf_counter()
         simulation = pipeline.simulate_show(out, report=report)
         timings["simulate"] = time.perf_counter() - stage_started
         stage_started = time.perf_counter()
         exports = pipeline.export_show(out, list(FORMATS), report=report)
+        record_exports(out, exports.folder, None, exports.files)
         timings["export"] = time.perf_counter() - stage_started
     print_summary(show, started, timings)
     print_simulation(simulation)

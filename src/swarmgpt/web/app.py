@@ -14,7 +14,6 @@ import asyncio
 import collections
 import contextlib
 import gzip
-import hashlib
 import io
 import json
 import logging
@@ -34,15 +33,16 @@ from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, Field
 
 from swarmgpt import __version__, export, music, pipeline
-from swarmgpt.atomic import write_atomic
 from swarmgpt.config import SwarmConfig, config_from_dict, load_config
 from swarmgpt.errors import SwarmGPTError
 from swarmgpt.safety.hints import crowding_hints
 from swarmgpt.show import load_show, select_version
 from swarmgpt.web import preview
 from swarmgpt.web.jobs import Job, JobManager
-from swarmgpt.web.library import (AUDIO_TYPES, DEFAULT_MAX_UPLOAD_BYTES, ConflictError, Library,
-                                  NotFoundError, RequestError, TooLargeError, check_show_name)
+from swarmgpt.web.library import (AUDIO_TYPES, DEFAULT_MAX_UPLOAD_BYTES, EXPORT_RECORD, EXPORTS,
+                                  ConflictError, Library, NotFoundError, RequestError,
+                                  TooLargeError, check_show_name, exported_version,
+                                  exports_record, record_exports)
 from swarmgpt.web.vendor import STATIC_DIR, VENDOR_FILES, package_dir
 
 DEMO_SONG_ID = "demo"
@@ -176,20 +176,14 @@ def zip_folder(folder: Path, root: str) -> Response:
                     headers={"Content-Disposition": f'attachment; filename="{root}.zip"'})
 
 
-def exports_folder(show_folder: Path, version: int) -> Path:
-    """Where the exports of one version of a show live (inside the show folder)."""
-    return show_folder / "exports" / f"v{version:03d}"
-
-
 class PreviewCache:
     """Compressed previews (``swarmgpt.preview/2``) of show versions, built once per version.
 
-    A preview is keyed by the files it is made from (their sizes and times), so a replaced,
-    re-made or re-certified version is built afresh; it is kept in memory (the last few) and as
-    a hidden file in the version's folder (``.preview-<key>.bin.gz``; not part of downloads),
-    so that opening a big show a second time, or after a restart, costs a file read. Jobs build
-    the preview of the version they make; :meth:`warm` builds those of shows made elsewhere
-    (by the CLI) in the background, one at a time, once the library is listed.
+    Each version keeps its preview as a hidden file (:func:`preview.stored_preview`, which the
+    CLI writes when it saves a version); this cache keeps the last few in memory too, builds
+    one preview once when two pages ask at once, and builds those of shows saved without one
+    (by an earlier swarmgpt, or copied in) in the background, one at a time, once the library
+    is listed (:meth:`warm`). Jobs build the preview of the version they make.
     """
 
     def __init__(self, size: int = 8):
@@ -203,11 +197,11 @@ class PreviewCache:
     def warm(self, folder: Path) -> None:
         """Build the current version's preview in the background unless it is there already."""
         try:
-            vdir, key, _ = self.locate(folder, None)
+            vdir, key, _ = preview.locate(folder, None)
         except (SwarmGPTError, OSError, ValueError, KeyError, TypeError):
             return  # a damaged folder: opening it says what is wrong
         with self._lock:
-            if key in self._entries or key in self._queued or (vdir / f".preview-{key}.bin.gz").is_file():
+            if key in self._entries or key in self._queued or preview.stored_path(vdir, key).is_file():
                 return
             self._queued.add(key)
         self._warming.submit(self._warm, folder, key)
@@ -224,59 +218,22 @@ class PreviewCache:
     def shutdown(self) -> None:
         self._warming.shutdown(wait=True, cancel_futures=True)
 
-    @staticmethod
-    def locate(folder: Path, version: int | None) -> tuple[Path, str, int]:
-        """The version's folder, its preview key and its number, from the manifest alone."""
-        try:
-            manifest = json.loads((folder / "show.json").read_text())
-            number = int(version if version is not None else manifest["current_version"])
-            entry = next((e for e in manifest["versions"] if e["version"] == number), None)
-            if entry is None:
-                known = ", ".join(str(e["version"]) for e in manifest["versions"])
-                raise NotFoundError(f"version {number}: no such version (versions: {known})")
-            vdir = folder / "versions" / entry["dir"]
-            sources = [folder / manifest[k] for k in ("config", "analysis", "song")] + \
-                      [vdir / n for n in ("choreography.json", "reference.npz", "trajectories.npz",
-                                          "certificate.json")]
-            stamp = [preview.FORMAT, preview.PREVIEW_RATE_HZ, __version__]
-            for path in sources:
-                info = path.stat()
-                stamp.append((path.name, info.st_size, info.st_mtime_ns))
-        except (OSError, ValueError, KeyError, TypeError):
-            load_show(folder, version)  # says what is wrong with the folder
-            raise
-        return vdir, hashlib.sha256(json.dumps(stamp).encode()).hexdigest()[:20], number
-
     def get(self, folder: Path, version: int | None = None) -> tuple[bytes, str, int]:
         """(gzip-compressed preview, its key, the version number)."""
-        vdir, key, number = self.locate(folder, version)
+        _, key, number = preview.locate(folder, version)
         with self._lock:
             if key in self._entries:
                 self._entries.move_to_end(key)
                 return self._entries[key], key, number
             building = self._building.setdefault(key, threading.Lock())
         with building:  # two pages asking at once build it once
-            stored = vdir / f".preview-{key}.bin.gz"
-            if stored.is_file():
-                data = stored.read_bytes()
-            else:
-                data = preview.compress(preview.encode(preview.preview_arrays(load_show(folder, number))))
-                self._store(vdir, stored, data)
+            data, key, number = preview.stored_preview(folder, number)
         with self._lock:
             self._building.pop(key, None)
             self._entries[key] = data
             while len(self._entries) > self.size:
                 self._entries.popitem(last=False)
         return data, key, number
-
-    @staticmethod
-    def _store(vdir: Path, stored: Path, data: bytes) -> None:
-        try:
-            for old in vdir.glob(".preview-*.bin.gz"):
-                old.unlink(missing_ok=True)
-            write_atomic(stored, data)
-        except OSError as exc:  # a read-only library: keep it in memory only
-            log.info("preview not stored in %s: %s", vdir, exc)
 
 
 def _sse(event: dict[str, Any]) -> str:
@@ -584,46 +541,51 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
 
         def work(report: Any) -> dict[str, Any]:
             number = load_show(folder).current.number
-            out = exports_folder(folder, number)
+            out = folder / EXPORTS
             # The pipeline's export also certifies the fitted Crazyflie polynomials and uses the
-            # show's light settings: the same files as `swarmgpt export`.
+            # show's light settings: the same files, in the same folder, as `swarmgpt export`.
             result = pipeline.export_show(folder, body.formats, out=out, version=number,
                                           report=report, title=name)
+            record_exports(folder, out, number, result.files)
             poly = result.polynomial_report
             return {"show": name, "version": number,
-                    "files": [str(p) for p in visible_files(out)],
+                    "files": [str(p) for p in exported_files(out)],
                     "crazyflie_certificate": poly.to_dict() if poly is not None else None}
 
         return jobs.submit("export", name, work).summary()
 
+    def exported_files(out: Path) -> list[Path]:
+        return [p for p in visible_files(out) if p != Path(EXPORT_RECORD)]
+
     @app.get("/api/shows/{name}/exports", tags=["exports"],
-             summary="The exported files of the current version")
+             summary="The exported files (the CLI's and the web's: FOLDER/exports), each with "
+                     "the version it is of; `stale` where that is not the current version")
     def list_exports(name: str) -> dict[str, Any]:
         folder = library.show_folder(name)
         version = load_show(folder).current.number
-        out = exports_folder(folder, version)
-        return {"version": version, "formats": list(export.FORMATS),
-                "files": [{"path": str(p), "bytes": (out / p).stat().st_size}
-                          for p in visible_files(out)]}
+        out = folder / EXPORTS
+        record = exports_record(out)
+        files = []
+        for path in exported_files(out):
+            kind, of = exported_version(record, path)
+            files.append({"path": str(path), "bytes": (out / path).stat().st_size, "format": kind,
+                          "version": of, "stale": of != version})
+        return {"version": version, "formats": list(export.FORMATS), "files": files}
 
     @app.get("/api/shows/{name}/exports.zip", tags=["exports"],
-             summary="Every exported file of the current version as one ZIP")
+             summary="Every exported file as one ZIP")
     def download_exports(name: str) -> Response:
-        folder = library.show_folder(name)
-        version = load_show(folder).current.number
-        out = exports_folder(folder, version)
-        if not visible_files(out):
-            raise NotFoundError(f"show {name!r}: version {version} has no exports yet")
-        return zip_folder(out, f"{name}-v{version:03d}-exports")
+        out = library.show_folder(name) / EXPORTS
+        if not exported_files(out):
+            raise NotFoundError(f"show {name!r}: nothing exported yet")
+        return zip_folder(out, f"{name}-exports")
 
     @app.get("/api/shows/{name}/exports/{path:path}", tags=["exports"],
-             summary="One exported file of the current version")
+             summary="One exported file")
     def download_export(name: str, path: str) -> FileResponse:
-        folder = library.show_folder(name)
-        version = load_show(folder).current.number
-        out = exports_folder(folder, version)
+        out = library.show_folder(name) / EXPORTS
         if Path(path) not in visible_files(out):
-            raise NotFoundError(f"show {name!r}: version {version} has no exported file {path!r}")
+            raise NotFoundError(f"show {name!r}: no exported file {path!r}")
         return FileResponse(out / path, filename=Path(path).name)
 
     return app

@@ -4,6 +4,8 @@ Layout under the library folder (``shows/`` by default, where ``swarmgpt demo`` 
 ``swarmgpt create --out shows/NAME`` write)::
 
     <name>/                show folders (swarmgpt.show format), directly in the library
+    <name>/exports/        what `swarmgpt export` and the web app's export write (one place),
+                           with export.json: which version each format's files are of
     .songs/<id>            uploaded songs, named by content: <sha256[:16]>.<ext>
     .songs/<id>.json       {"name": the uploader's file name, for display only}
     .import-*/             an import being unpacked (removed when it ends)
@@ -32,6 +34,9 @@ from typing import Any, BinaryIO
 from swarmgpt.errors import SwarmGPTError
 from swarmgpt.atomic import write_atomic
 
+#: Where `swarmgpt export` (without --out) and the web app's export job write a show's files.
+EXPORTS = "exports"
+EXPORT_RECORD = "export.json"
 SHOW_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9 _.-]{0,63}")
 SONG_ID = re.compile(r"[0-9a-f]{16}\.(wav|flac|ogg|mp3)")
 AUDIO_TYPES = (".wav", ".flac", ".ogg", ".mp3")
@@ -81,6 +86,54 @@ def audio_type(head: bytes) -> str | None:
 def _display_name(filename: str | None, default: str) -> str:
     """The last part of an uploaded file's name, for messages (never a path)."""
     return Path(str(filename or default).replace("\\", "/")).name[:120] or default
+
+
+def exports_record(out: Path) -> dict[str, Any]:
+    """What ``out/export.json`` says: per format, the version its files are of, when they
+    were written and which files (a folder's files by the folder, ``"crazyswarm/"``)."""
+    try:
+        record = json.loads((Path(out) / EXPORT_RECORD).read_text())
+        if isinstance(record.get("formats"), dict):
+            return record
+    except (OSError, ValueError, AttributeError):
+        pass  # none yet, or not ours: the files are listed without a version
+    return {"format": "swarmgpt.exports/1", "formats": {}}
+
+
+def record_exports(show_folder: Path, out: Path, version: int | None,
+                   files: dict[str, list[Path]]) -> None:
+    """Note in ``out/export.json`` which version of the show each exported format is of.
+
+    Args:
+        show_folder: the show exported.
+        out: the exports folder written.
+        version: the version exported; None is the current one.
+        files: the paths written, per format (``pipeline.export_show(...).files``).
+    """
+    from swarmgpt.show import now_iso
+
+    if version is None:
+        version = int(json.loads((Path(show_folder) / "show.json").read_text())["current_version"])
+    out = Path(out).resolve()
+    record = exports_record(out)
+    created = now_iso()
+    for name, paths in files.items():
+        entries = set()
+        for path in paths:
+            parts = Path(path).resolve().relative_to(out).parts
+            entries.add(parts[0] + "/" if len(parts) > 1 else parts[0])
+        record["formats"][name] = {"version": int(version), "created": created, "files": sorted(entries)}
+    write_atomic(out / EXPORT_RECORD, json.dumps(record, indent=1) + "\n")
+
+
+def exported_version(record: dict[str, Any], relative: Path) -> tuple[str | None, int | None]:
+    """(format, version) that ``relative`` (a path inside the exports folder) was written
+    for, per :func:`exports_record`'s record; (None, None) when the record does not name it."""
+    entry = relative.parts[0] + "/" if len(relative.parts) > 1 else relative.name
+    for name, written in record["formats"].items():
+        if entry in written.get("files", ()):
+            return name, written.get("version")
+    return None, None
 
 
 class Library:

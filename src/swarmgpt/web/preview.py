@@ -37,13 +37,19 @@ The arrays (offsets from the start of the container, each 4-byte aligned):
 from __future__ import annotations
 
 import gzip
+import hashlib
 import json
+import logging
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from swarmgpt import pipeline
-from swarmgpt.show import Show
+from swarmgpt import __version__, pipeline
+from swarmgpt.atomic import write_atomic
+from swarmgpt.show import Show, load_show
+
+log = logging.getLogger(__name__)
 
 FORMAT = "swarmgpt.preview/2"
 MAGIC = b"SWPV"
@@ -318,3 +324,61 @@ def decode(data: bytes) -> dict[str, Any]:
 def compress(data: bytes) -> bytes:
     """gzip, as sent on the wire (``Content-Encoding: gzip``)."""
     return gzip.compress(data, compresslevel=6, mtime=0)
+
+
+# --- the stored preview of a version -------------------------------------------------------
+
+def locate(folder: Path, version: int | None = None) -> tuple[Path, str, int]:
+    """The version's folder, its preview key and its number, from the manifest alone.
+
+    The key is made of the files the preview is made from (their sizes and times) and this
+    module's format, so a replaced, re-made or re-certified version gets a new one.
+    """
+    from swarmgpt.web.library import NotFoundError
+
+    folder = Path(folder)
+    try:
+        manifest = json.loads((folder / "show.json").read_text())
+        number = int(version if version is not None else manifest["current_version"])
+        entry = next((e for e in manifest["versions"] if e["version"] == number), None)
+        if entry is None:
+            known = ", ".join(str(e["version"]) for e in manifest["versions"])
+            raise NotFoundError(f"version {number}: no such version (versions: {known})")
+        vdir = folder / "versions" / entry["dir"]
+        sources = [folder / manifest[k] for k in ("config", "analysis", "song")] + \
+                  [vdir / n for n in ("choreography.json", "reference.npz", "trajectories.npz",
+                                      "certificate.json")]
+        stamp = [FORMAT, PREVIEW_RATE_HZ, __version__]
+        for path in sources:
+            info = path.stat()
+            stamp.append((path.name, info.st_size, info.st_mtime_ns))
+    except (OSError, ValueError, KeyError, TypeError):
+        load_show(folder, version)  # says what is wrong with the folder
+        raise
+    return vdir, hashlib.sha256(json.dumps(stamp).encode()).hexdigest()[:20], number
+
+
+def stored_path(vdir: Path, key: str) -> Path:
+    """Where a version keeps its preview: hidden, so downloads and listings leave it out."""
+    return vdir / f".preview-{key}.bin.gz"
+
+
+def stored_preview(folder: Path, version: int | None = None) -> tuple[bytes, str, int]:
+    """(gzip-compressed preview, its key, the version number) of a saved show's version: read
+    when the version folder has it, else built and written there (the CLI does this when it
+    saves a version, so the web app opens even a big show at once).
+
+    A read-only folder keeps the preview in the caller's hands only.
+    """
+    vdir, key, number = locate(folder, version)
+    stored = stored_path(vdir, key)
+    if stored.is_file():
+        return stored.read_bytes(), key, number
+    data = compress(encode(preview_arrays(load_show(folder, number))))
+    try:
+        for old in vdir.glob(".preview-*.bin.gz"):
+            old.unlink(missing_ok=True)
+        write_atomic(stored, data)
+    except OSError as exc:
+        log.info("preview not stored in %s: %s", vdir, exc)
+    return data, key, number

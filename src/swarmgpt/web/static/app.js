@@ -186,10 +186,14 @@ async function loadDownloads(name) {
   const base = `/api/shows/${encode(name)}`;
   const link = (href, text, id) => el('li', {}, el('a', { href, textContent: text, download: '', id: id ?? '' }));
   const items = [link(`${base}/download/show.zip`, 'show folder (.zip)', 'download-show')];
-  if (exports.files.length) items.push(link(`${base}/exports.zip`, `all exports of v${exports.version} (.zip)`, 'download-exports'));
+  if (exports.files.length) items.push(link(`${base}/exports.zip`, 'all exports (.zip)', 'download-exports'));
+  // What `swarmgpt export` wrote is here too: files of another version say which.
   for (const f of exports.files) {
-    items.push(link(`${base}/exports/${f.path.split('/').map(encode).join('/')}`,
-                    `${f.path} (${(f.bytes / 1024).toFixed(0)} kB)`));
+    const of = f.stale ? ` · ${f.version === null ? 'version unknown' : `of v${f.version}`}, not the current v${exports.version}` : '';
+    const item = link(`${base}/exports/${f.path.split('/').map(encode).join('/')}`,
+                      `${f.path} (${(f.bytes / 1024).toFixed(0)} kB)${of}`);
+    if (f.stale) item.className = 'stale';
+    items.push(item);
   }
   $('downloads').replaceChildren(...items);
   if (!$('export-formats').childElementCount) {
