@@ -1,33 +1,40 @@
-"""Benchmark: the web preview of big shows, today's against a baseline revision, one process.
+"""Benchmark: the web app with big shows, today's against a baseline revision, one process.
 
-For each show size (drones × seconds) it writes a show folder (six primitives rendered at
-100 Hz for the flown trajectories, a 2 cm smooth deviation from the design, a real certificate,
-a click-track song) and measures:
+For each show size (drones × seconds) it writes the same show twice, with today's and with the
+baseline's own constructors (six primitives rendered at 100 Hz for the flown trajectories, a
+2 cm smooth deviation from the design, a real certificate, a click-track song), serves each
+with its own revision's web app (server, page and viewer) and measures both:
 
-- today: building the compressed preview the first time (what the create/refine job does, load
-  included), its bytes on the wire (gzip), and, in headless Chromium against a live server, the
-  time from the page asking for the preview to the show ready to play (fetched, decoded,
-  uploaded to the GPU), then the frame rate while it plays the flight (``--fps-seconds``);
-- the baseline (``--baseline``, default 770bcc4: main before the compact preview): its JSON
-  preview built as its server did on a request, the bytes it sent (no compression). The
-  baseline's all-pairs curve costs drones² × samples: it is skipped above
-  ``--baseline-max-drones`` and said so.
+- ``build_s``: the preview built the first time, from the saved folder (what the first open of
+  a CLI-made show waited for when nothing had built it); ``wire_bytes`` (gzip);
+  ``stored_read_s``: the same preview read back, as a fresh server does;
+- in headless Chromium (software WebGL: SwiftShader, no GPU), against a live server:
+  ``ready_to_play_s`` from the page asking for the preview to the show ready to play (fetched,
+  decoded, uploaded to the GPU); ``fps``, frames drawn per second while the flight plays
+  (``--fps-seconds``); ``render_ms``, one frame drawn and finished (a pixel read back) with
+  the page paused, averaged over 40 frames. Each is the median of ``--repeats`` runs, today's
+  and the baseline's alternating, each in a fresh browser context.
 
-Prints one JSON object. The machine is shared (2 cores, other engineers' jobs): read times as
-rough, bytes as exact.
+Prints one JSON object. The machine is shared (2 cores, other engineers' jobs, their load
+average is in the output): read times as rough and compare the two sides of one row, bytes
+as exact.
 
-    .venv/bin/python bench/preview.py [--shows 200x69,1000x180] [--baseline 770bcc4]
+    .venv/bin/python bench/preview.py [--shows 10x30,200x69,1000x180] [--baseline 3d12026]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
 import os
 import platform
+import socket
+import statistics
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -40,10 +47,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from baseline import load_baseline  # noqa: E402
 from test_web_preview import click_song  # noqa: E402
 
-from swarmgpt.web.app import PreviewCache  # noqa: E402
-
 BEAT = 0.5  # s (120 BPM)
 RATE_HZ = 100.0  # flown samples per second, as the safety filter writes them (≥ 100 Hz)
+#: One frame drawn and finished, ms, averaged over 40 frames of the flight (the page paused).
+RENDER_COST = """async () => {
+  const v = swarmgpt.viewer, gl = v.renderer.getContext(), pixel = new Uint8Array(4);
+  const began = performance.now();
+  for (let i = 0; i < 40; i++) {
+    v.render(v.payload.t0 + 2 + i * 0.04);
+    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, pixel);
+  }
+  return (performance.now() - began) / 40;
+}"""
 
 
 def act(primitive: str, start: int, end: int, **params) -> dict:
@@ -63,7 +78,7 @@ def bench_actions(n_beats: int) -> list[dict]:
 
 def make_show(package: str, folder: Path, n_drones: int, seconds: float) -> dict:
     """Write the bench show with ``package``'s own constructors (``swarmgpt`` or a baseline's
-    ``swarmgpt_<sha>``: the folder formats differ between revisions)."""
+    ``swarmgpt_<sha>``: the folder formats' names differ between revisions)."""
     pkg = {stage: importlib.import_module(f"{package}.{stage}") for stage in (
         "config", "motion", "music.types", "safety.types", "safety.certify", "show")}
     config = pkg["config"].load_config(None, drones=n_drones)
@@ -87,90 +102,127 @@ def make_show(package: str, folder: Path, n_drones: int, seconds: float) -> dict
         ref_vel=np.zeros((n_drones, steps, 3)), iterations=np.zeros((steps, n_drones), int),
         converged=np.ones((steps, n_drones), bool), residual=np.zeros((steps, n_drones)),
         fallback=np.zeros((steps, n_drones), int))
-    began = time.perf_counter()
     report = pkg["safety.certify"].certify(trajectories, config, reference)
-    certify_s = time.perf_counter() - began
     version = pkg["show"].ShowVersion(number=1, choreography=choreography, reference=reference,
                                       trajectories=trajectories, report=report, note="bench",
                                       created=pkg["show"].now_iso())
     with tempfile.TemporaryDirectory() as scratch:
         song = click_song(Path(scratch) / "clicks.wav", duration=seconds)
         pkg["show"].save_new_show(folder, song, analysis, config, version)
-    return {"certify_s": round(certify_s, 2), "safe": bool(report.safe), "samples": int(t.size)}
+    return {"safe": bool(report.safe), "samples": int(t.size)}
 
 
-def browser_figures(library: Path, name: str, fps_seconds: float) -> dict:
-    """Ready-to-play time and playback frame rate in headless Chromium, against a live server."""
-    from playwright.sync_api import sync_playwright
+@contextlib.contextmanager
+def live_server(app):
+    """``app`` under uvicorn on a free local port, in a thread; yields its URL."""
+    import uvicorn
 
-    from live_server import LiveServer
-    from test_web_browser import CHROMIUM, CHROMIUM_ARGS
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    while not server.started:
+        time.sleep(0.05)
+    try:
+        yield f"http://127.0.0.1:{port}/"
+    finally:
+        server.should_exit = True
+        thread.join(timeout=30)
 
-    with LiveServer(library) as server, sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
-        page = browser.new_page(viewport={"width": 1400, "height": 900})
-        page.goto(server.url)
-        page.wait_for_selector("body[data-ready=yes]")
-        page.locator(f'#library li[data-show="{name}"] button', has_text="open").click()
-        page.wait_for_function("swarmgpt.state.readyMs !== null", timeout=120_000)
-        ready_ms = page.evaluate("swarmgpt.state.readyMs")
-        page.evaluate("swarmgpt.playFlight()")
-        page.wait_for_timeout(500)
-        start = page.evaluate("[swarmgpt.viewer.frames, performance.now()]")
-        page.wait_for_timeout(fps_seconds * 1000)
-        end = page.evaluate("[swarmgpt.viewer.frames, performance.now()]")
-        browser.close()
-    return {"ready_to_play_s": round(ready_ms / 1000, 3),
-            "fps": round((end[0] - start[0]) / ((end[1] - start[1]) / 1000), 1)}
+
+def play_once(browser, url: str, name: str, fps_seconds: float, script: str = "") -> dict:
+    """Open the show in a fresh context, then measure ready time, render cost and frame rate."""
+    context = browser.new_context(viewport={"width": 1400, "height": 900})
+    page = context.new_page()
+    page.goto(url)
+    page.wait_for_selector("body[data-ready=yes]")
+    page.locator(f'#library li[data-show="{name}"] button', has_text="open").click()
+    page.wait_for_function("swarmgpt.state.readyMs !== null", timeout=300_000)
+    ready_ms = page.evaluate("swarmgpt.state.readyMs")
+    if script:
+        page.evaluate(script)
+    page.evaluate("document.getElementById('audio').pause()")
+    render_ms = page.evaluate(RENDER_COST)
+    page.evaluate("swarmgpt.playFlight()")
+    page.wait_for_timeout(700)
+    start = page.evaluate("[swarmgpt.viewer.frames, performance.now()]")
+    page.wait_for_timeout(fps_seconds * 1000)
+    end = page.evaluate("[swarmgpt.viewer.frames, performance.now()]")
+    context.close()
+    return {"ready_to_play_s": ready_ms / 1000, "render_ms": render_ms,
+            "fps": (end[0] - start[0]) / ((end[1] - start[1]) / 1000)}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--shows", default="200x69,1000x180", help="drones x seconds, comma-separated")
-    parser.add_argument("--baseline", default="770bcc4")
-    parser.add_argument("--baseline-max-drones", type=int, default=200)
+    parser.add_argument("--shows", default="10x30,200x69,1000x180", help="drones x seconds, comma-separated")
+    parser.add_argument("--baseline", default="3d12026")
+    parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--fps-seconds", type=float, default=4.0)
-    parser.add_argument("--no-browser", action="store_true")
+    parser.add_argument("--page-script", default="", help="JavaScript run in the page once the show "
+                        "is open, before measuring (to take parts of the scene out and see their cost)")
     args = parser.parse_args()
-    old = load_baseline(args.baseline)
-    old_preview = importlib.import_module(f"{old.__name__}.web.preview")
-    old_show = importlib.import_module(f"{old.__name__}.show")
 
+    from playwright.sync_api import sync_playwright
+
+    from test_web_browser import CHROMIUM, CHROMIUM_ARGS
+
+    old = load_baseline(args.baseline)
+    # The baseline's server finds three.js where today's does (its copy has no web/ beside it).
+    importlib.import_module(f"{old.__name__}.web.vendor").NODE_MODULES = \
+        importlib.import_module("swarmgpt.web.vendor").NODE_MODULES
+    sides = {"today": "swarmgpt", "baseline": old.__name__}
     results = []
     with tempfile.TemporaryDirectory() as scratch:
-        library = Path(scratch) / "library"
-        for spec in args.shows.split(","):
-            n_drones, seconds = int(spec.split("x")[0]), float(spec.split("x")[1])
-            name = f"bench {n_drones}"
-            folder = library / name
-            made = make_show("swarmgpt", folder, n_drones, seconds)
-            row = {"drones": n_drones, "seconds": seconds, **made}
-
-            began = time.perf_counter()
-            wire, _, _ = PreviewCache().get(folder)
-            row["today"] = {"build_s": round(time.perf_counter() - began, 2), "wire_bytes": len(wire)}
-            began = time.perf_counter()
-            PreviewCache().get(folder)  # a fresh server: the stored preview is read
-            row["today"]["stored_read_s"] = round(time.perf_counter() - began, 3)
-            if not args.no_browser:
-                row["today"].update(browser_figures(library, name, args.fps_seconds))
-
-            if n_drones <= args.baseline_max_drones:
-                old_folder = Path(scratch) / "baseline" / name
-                make_show(old.__name__, old_folder, n_drones, seconds)
+        libraries = {side: Path(scratch) / side for side in sides}
+        specs = [(int(s.split("x")[0]), float(s.split("x")[1])) for s in args.shows.split(",")]
+        row_of = {}
+        for n_drones, seconds in specs:
+            name = f"bench {n_drones}x{seconds:g}"
+            row = {"drones": n_drones, "seconds": seconds}
+            for side, package in sides.items():
+                folder = libraries[side] / name
+                row.update(make_show(package, folder, n_drones, seconds))
+                stored = importlib.import_module(f"{package}.web.app").PreviewCache
                 began = time.perf_counter()
-                payload = old_preview.preview_payload(old_show.load_show(old_folder))
-                body = json.dumps(payload, allow_nan=False).encode()
-                row["baseline"] = {"revision": args.baseline, "build_s": round(time.perf_counter() - began, 2),
-                                   "wire_bytes": len(body), "compressed": False}
-                row["wire_ratio"] = round(len(body) / len(wire), 1)
-            else:
-                row["baseline"] = {"revision": args.baseline, "skipped": "its all-pairs curve costs "
-                                   f"{n_drones * (n_drones - 1) // 2} pairs x {made['samples']} samples"}
+                wire, _, _ = stored().get(folder)
+                built = time.perf_counter() - began
+                began = time.perf_counter()
+                stored().get(folder)  # a fresh server: the stored preview is read
+                row[side] = {"build_s": round(built, 2), "wire_bytes": len(wire),
+                             "stored_read_s": round(time.perf_counter() - began, 3), "runs": []}
+            row_of[name] = row
             results.append(row)
             print(json.dumps(row), file=sys.stderr)
-    print(json.dumps({"bench": "web.preview", "machine": platform.processor() or platform.machine(),
-                      "shared_machine": True, "results": results}))
+
+        with contextlib.ExitStack() as stack:
+            urls = {side: stack.enter_context(live_server(
+                importlib.import_module(f"{package}.web.app").create_app(libraries[side])))
+                for side, package in sides.items()}
+            playwright = stack.enter_context(sync_playwright())
+            browser = playwright.chromium.launch(executable_path=str(CHROMIUM), headless=True,
+                                                 args=CHROMIUM_ARGS)
+            for name, row in row_of.items():
+                for repeat in range(args.repeats):
+                    order = list(sides) if repeat % 2 == 0 else list(sides)[::-1]
+                    for side in order:
+                        run = play_once(browser, urls[side], name, args.fps_seconds, args.page_script)
+                        run["load_average"] = os.getloadavg()[0]
+                        row[side]["runs"].append({k: round(v, 3) for k, v in run.items()})
+                for side in sides:
+                    for key in ("ready_to_play_s", "render_ms", "fps"):
+                        row[side][key] = round(statistics.median(r[key] for r in row[side]["runs"]), 3)
+                row["fps_ratio"] = round(row["today"]["fps"] / row["baseline"]["fps"], 2)
+                row["render_ratio"] = round(row["baseline"]["render_ms"] / row["today"]["render_ms"], 2)
+                print(json.dumps(row), file=sys.stderr)
+            browser.close()
+    print(json.dumps({"bench": "web.preview", "baseline": args.baseline,
+                      "machine": platform.processor() or platform.machine(),
+                      "browser": "headless chromium, software WebGL (SwiftShader)",
+                      "viewport": [1400, 900], "shared_machine": True, "cpus": os.cpu_count(),
+                      "results": results}))
 
 
 if __name__ == "__main__":

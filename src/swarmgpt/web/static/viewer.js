@@ -19,6 +19,7 @@ const BIG_SWARM_TRAIL = { seconds: 0.6, segments: 3 };
 const DRONE_RADIUS = 0.07; // m, drawn size (the safety envelope is much larger)
 const MIN_DRONE_PIXELS = 2.5; // drawn diameter of a far drone, px: it never vanishes
 const MAX_PIXEL_RATIO = 2; // device pixels per CSS pixel drawn at most (a 3x phone draws 2x)
+const GRID_LINES = 24; // about, per side: 0.5 m squares in a small room, about 1 m, 2 m, 5 m in bigger
 
 // Texel of frame k, drone d: the frames are laid out row by row, `perRow` frames of all
 // drones in each row, so that any show fits the largest texture the GPU allows.
@@ -128,7 +129,9 @@ function frameTexture(values, frames, drones, perRow, type, internalFormat) {
 export class ShowViewer {
   constructor(container) {
     this.container = container;
-    this.renderer = new THREE.WebGLRenderer({ antialias: !softwareRenderer() });
+    // preserveDrawingBuffer: SwiftShader in headless Chromium presents a preserved buffer
+    // faster (bench/preview.py, 1000 drones, scene hidden: 31 -> 41 frames per second).
+    this.renderer = new THREE.WebGLRenderer({ antialias: !softwareRenderer(), preserveDrawingBuffer: true });
     this.renderer.setPixelRatio(Math.min(window.devicePixelRatio, MAX_PIXEL_RATIO));
     container.appendChild(this.renderer.domElement);
     this.scene = new THREE.Scene();
@@ -182,7 +185,8 @@ export class ShowViewer {
                                         new THREE.LineBasicMaterial({ color: 0x4a6378 }));
     room.position.copy(centre);
     group.add(room);
-    const grid = new THREE.GridHelper(Math.max(size.x, size.y), Math.round(Math.max(size.x, size.y) * 2), 0x2c3c4a, 0x1a242d);
+    const span = Math.max(size.x, size.y), cell = [0.5, 1, 2, 5, 10].find((c) => span / c <= GRID_LINES) ?? 20;
+    const grid = new THREE.GridHelper(span, Math.max(1, Math.round(span / cell)), 0x2c3c4a, 0x1a242d);
     grid.rotation.x = Math.PI / 2;
     grid.position.set(centre.x, centre.y, lo.z);
     group.add(grid);
