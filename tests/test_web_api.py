@@ -476,16 +476,23 @@ def test_a_show_the_cli_creates_opens_in_the_web_app_without_building_its_previe
     assert len(stored) == 1
     written = stored[0].stat().st_mtime_ns
 
-    def no_build(*_):
-        raise AssertionError("the web app built a preview the CLI had written")
+    def no_load(*_):
+        raise AssertionError("the web app loaded the show (a big one takes seconds)")
 
-    monkeypatch.setattr(preview, "preview_arrays", no_build)
+    # everything the page asks for when it opens the show comes without loading it again
+    monkeypatch.setattr(preview, "preview_arrays", no_load)
+    monkeypatch.setattr(preview, "load_show", no_load)
+    monkeypatch.setattr("swarmgpt.web.app.load_show", no_load)
     assert client.get("/api/shows").json()[0]["name"] == "cli"
     response = client.get("/api/shows/cli/preview")
     assert response.status_code == 200, response.text
     assert response.headers["etag"].strip('"') in stored[0].name
     assert preview.decode(response.content)["n_drones"] == 2
     assert stored[0].stat().st_mtime_ns == written
+    summary = client.get("/api/shows/cli").json()
+    assert summary["n_drones"] == 2 and summary["certificate"]["safe"] is True
+    assert client.get("/api/shows/cli/song").content == song.read_bytes()
+    assert client.get("/api/shows/cli/exports").json()["files"] == []
 
 
 def test_a_library_in_the_earlier_layout_is_still_read(tmp_path):
@@ -583,7 +590,7 @@ def test_no_failing_route_shows_a_server_path(client, saved, library, tmp_path, 
          "busy": False}]
 
     # a bug: the server's log has the traceback, the person gets the route and the kind
-    monkeypatch.setattr("swarmgpt.web.app.crowding_hints", lambda *a: 1 / 0)
+    monkeypatch.setattr("swarmgpt.web.preview.stored_summary", lambda *a: 1 / 0)
     with TestClient(create_app(library), raise_server_exceptions=False) as fresh:
         response = fresh.get("/api/shows/turn")
     assert response.status_code == 500

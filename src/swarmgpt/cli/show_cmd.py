@@ -42,13 +42,14 @@ def stage_progress() -> Iterator:
         yield report
 
 
-def save_preview(folder: Path, report) -> None:
-    """Write the web app's 3-D preview of the show's current version into its folder now, so
-    that `swarmgpt serve` opens the show at once (a big show's takes seconds to build)."""
+def save_preview(show: Show, report) -> None:
+    """Write the web app's 3-D preview of the show's current version (as just saved) into its
+    folder now, so that `swarmgpt serve` opens the show at once (a big show's takes seconds)."""
     from swarmgpt.web import preview
 
     report("preview", 0.0, "preparing the web preview")
-    data, _, _ = preview.stored_preview(folder)
+    data, _, _ = preview.stored_preview(show.folder, loaded=show)
+    preview.stored_summary(show.folder, loaded=show)
     report("preview", 1.0, f"web preview ready ({len(data) / 1e6:.2f} MB)")
 
 
@@ -192,7 +193,7 @@ def create(
             show = pipeline.create_from_prompt(song, cfg, prompt, out, llm=llm or default_llm(),
                                                model=model, modality=modality, seed=seed,
                                                beats=beats, report=report, timings=timings)
-        save_preview(out, report)
+        save_preview(show, report)
     print_summary(show, started, timings)
     exit_for(show.current.report, strict)
 
@@ -216,7 +217,7 @@ def refine(
     with stage_progress() as report:
         show = pipeline.refine_show(folder, message, llm=llm or default_llm(), model=model,
                                     report=report, timings=timings)
-        save_preview(folder, report)
+        save_preview(show, report)
     print_summary(show, started, timings)
     exit_for(show.current.report, strict)
 
@@ -372,7 +373,7 @@ def demo(
     with stage_progress() as report:
         show = pipeline.create_from_prompt(song, cfg, prompt, out, llm=llm or default_llm(), model=model,
                                            report=report, timings=timings)
-        save_preview(out, report)
+        save_preview(show, report)
         stage_started = time.perf_counter()
         simulation = pipeline.simulate_show(out, report=report)
         timings["simulate"] = time.perf_counter() - stage_started

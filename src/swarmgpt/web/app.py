@@ -35,7 +35,6 @@ from pydantic import BaseModel, Field
 from swarmgpt import __version__, export, music, pipeline
 from swarmgpt.config import SwarmConfig, config_from_dict, load_config
 from swarmgpt.errors import SwarmGPTError
-from swarmgpt.safety.hints import crowding_hints
 from swarmgpt.show import load_show, select_version
 from swarmgpt.web import preview
 from swarmgpt.web.jobs import Job, JobManager
@@ -138,24 +137,21 @@ def bundled_songs() -> list[dict[str, Any]]:
 
 
 def show_summary(name: str, folder: Path, busy: Job | None) -> dict[str, Any]:
-    """A show for the page: versions (each with its "asked -> got" brief where known), the
-    conversation, the current certificate (``safe`` to fly and ``on_beat``) and filter hints."""
-    show = load_show(folder)
-    # The brief says what was asked and what the version got; shows made before it have none.
-    current_brief = getattr(show.current, "brief", None)
-    versions = [{**entry, "brief": current_brief if entry["version"] == show.current.number
-                 else entry.get("brief")} for entry in show.versions]
-    trajectories = show.current.trajectories
-    return {"name": name, "folder": name, "song": show.title, "duration": show.analysis.duration,
-            "tempo_bpm": show.analysis.tempo_bpm, "n_beats": show.analysis.n_beats,
-            "n_drones": show.config.n_drones, "current_version": show.current.number,
-            "phases": None if getattr(trajectories, "phases", None) is None
-            else [float(p) for p in trajectories.phases],
-            "versions": versions, "conversation": list(show.conversation),
-            "brief": current_brief,
-            "certificate": show.current.report.to_dict(),
-            "filter_hints": crowding_hints(trajectories, show.current.report, show.config),
+    """A show for the page (:func:`preview.stored_summary`: built once per state of the
+    folder), with its name in the library and the job it is busy with."""
+    return {"name": name, "folder": name, **preview.stored_summary(folder),
             "busy": busy.summary() if busy else None}
+
+
+def song_file_of(folder: Path) -> Path:
+    """The show's song, from its manifest alone (loading a big show takes seconds)."""
+    try:
+        song = (folder / json.loads((folder / "show.json").read_text())["song"]).resolve()
+        if song.parent == folder.resolve() and song.is_file():
+            return song
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    return load_show(folder).song  # says what is wrong with the folder
 
 
 def visible_files(folder: Path) -> list[Path]:
@@ -526,7 +522,7 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
 
     @app.get("/api/shows/{name}/song", tags=["shows"], summary="The show's song (supports Range)")
     def show_song(name: str) -> FileResponse:
-        song = load_show(library.show_folder(name)).song
+        song = song_file_of(library.show_folder(name))
         return FileResponse(song, media_type=AUDIO_MEDIA_TYPES.get(song.suffix.lower()))
 
     @app.get("/api/shows/{name}/download/show.zip", tags=["exports"],
@@ -562,7 +558,7 @@ def create_app(library_dir: str | Path, max_upload_bytes: int = DEFAULT_MAX_UPLO
                      "the version it is of; `stale` where that is not the current version")
     def list_exports(name: str) -> dict[str, Any]:
         folder = library.show_folder(name)
-        version = load_show(folder).current.number
+        _, _, version = preview.locate(folder)
         out = folder / EXPORTS
         record = exports_record(out)
         files = []

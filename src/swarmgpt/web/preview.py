@@ -36,6 +36,7 @@ The arrays (offsets from the start of the container, each 4-byte aligned):
 
 from __future__ import annotations
 
+import contextlib
 import gzip
 import hashlib
 import json
@@ -358,15 +359,71 @@ def locate(folder: Path, version: int | None = None) -> tuple[Path, str, int]:
     return vdir, hashlib.sha256(json.dumps(stamp).encode()).hexdigest()[:20], number
 
 
+def version_summary(show: Show) -> dict[str, Any]:
+    """What the page shows of a show beside the 3-D view: versions (each with its "asked ->
+    got" brief where known), the conversation, the current certificate (``safe`` to fly and
+    ``on_beat``) and the filter's hints."""
+    from swarmgpt.safety.hints import crowding_hints
+
+    # The brief says what was asked and what the version got; shows made before it have none.
+    current_brief = getattr(show.current, "brief", None)
+    versions = [{**entry, "brief": current_brief if entry["version"] == show.current.number
+                 else entry.get("brief")} for entry in show.versions]
+    trajectories = show.current.trajectories
+    return {"song": show.title, "duration": show.analysis.duration,
+            "tempo_bpm": show.analysis.tempo_bpm, "n_beats": show.analysis.n_beats,
+            "n_drones": show.config.n_drones, "current_version": show.current.number,
+            "phases": None if getattr(trajectories, "phases", None) is None
+            else [float(p) for p in trajectories.phases],
+            "versions": versions, "conversation": list(show.conversation),
+            "brief": current_brief,
+            "certificate": show.current.report.to_dict(),
+            "filter_hints": crowding_hints(trajectories, show.current.report, show.config)}
+
+
+def stored_summary(folder: Path, loaded: Show | None = None) -> dict[str, Any]:
+    """:func:`version_summary` of the show's current state, kept beside its preview
+    (``.summary-<key>.json``, the key also covering the manifest, which every change of the
+    show rewrites), so that opening a big show does not load its trajectories again.
+
+    Args:
+        folder: the show folder.
+        loaded: the show as just saved, when the caller has it.
+    """
+    folder = Path(folder)
+    vdir, key, number = locate(folder)
+    info = (folder / "show.json").stat()
+    stamp = [key, info.st_size, info.st_mtime_ns]
+    stored = vdir / f".summary-{hashlib.sha256(json.dumps(stamp).encode()).hexdigest()[:20]}.json"
+    with contextlib.suppress(OSError, ValueError):
+        return json.loads(stored.read_text())
+    show = loaded if loaded is not None and loaded.current.number == number else load_show(folder)
+    summary = version_summary(show)
+    try:
+        for old in vdir.glob(".summary-*.json"):
+            old.unlink(missing_ok=True)
+        write_atomic(stored, json.dumps(summary))
+    except OSError as exc:
+        log.info("summary not stored in %s: %s", vdir, exc)
+    return summary
+
+
 def stored_path(vdir: Path, key: str) -> Path:
     """Where a version keeps its preview: hidden, so downloads and listings leave it out."""
     return vdir / f".preview-{key}.bin.gz"
 
 
-def stored_preview(folder: Path, version: int | None = None) -> tuple[bytes, str, int]:
+def stored_preview(folder: Path, version: int | None = None,
+                   loaded: Show | None = None) -> tuple[bytes, str, int]:
     """(gzip-compressed preview, its key, the version number) of a saved show's version: read
     when the version folder has it, else built and written there (the CLI does this when it
     saves a version, so the web app opens even a big show at once).
+
+    Args:
+        folder: the show folder.
+        version: the version; None is the current one.
+        loaded: the show as just saved, when the caller has it (a big show takes seconds to
+            load); used only if its current version is the one asked for.
 
     A read-only folder keeps the preview in the caller's hands only.
     """
@@ -374,7 +431,8 @@ def stored_preview(folder: Path, version: int | None = None) -> tuple[bytes, str
     stored = stored_path(vdir, key)
     if stored.is_file():
         return stored.read_bytes(), key, number
-    data = compress(encode(preview_arrays(load_show(folder, number))))
+    show = loaded if loaded is not None and loaded.current.number == number else load_show(folder, number)
+    data = compress(encode(preview_arrays(show)))
     try:
         for old in vdir.glob(".preview-*.bin.gz"):
             old.unlink(missing_ok=True)
