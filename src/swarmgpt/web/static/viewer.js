@@ -64,7 +64,7 @@ void main() {
   vec2 c = gl_PointCoord * 2.0 - 1.0;
   float r2 = dot(c, c);
   if (r2 > 1.0) discard;
-  colour = vec4(vColour * (0.55 + 0.45 * sqrt(1.0 - r2)), 1.0); // a ball lit from the front
+  colour = vec4(vColour * (0.7 + 0.3 * sqrt(1.0 - r2)), 1.0); // a ball lit from the front
 }`;
 
 const TRAIL_VERTEX = LOOKUP + /* glsl */ `
