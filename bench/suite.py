@@ -16,10 +16,11 @@ Per scene, envelope and code revision it prints one JSON row: certified (safe to
 beat), safe to fly, the violation counts, minimum scaled distance, maximum speed, worst beat
 miss, the worst inter-knot overshoot of speed (dense flown speed above the larger of its two knot
 speeds) and of separation (dense scaled distance below the smaller of its two knot values),
-share of solves on a fallback, the filter's wall time (after a compile run of the same swarm
+share of solves on a fallback (and of those where the drone kept its previous plan because no
+attempt kept every limit where it was about to be flown), the filter's wall time (after a compile run of the same swarm
 size and settings) and ms per drone per control step. The certificate is today's for both.
 
-    python bench/suite.py                                # everything, baseline 838c3cb
+    python bench/suite.py                                # everything, baseline 3d12026
     python bench/suite.py --scenes cross8 mirror64 --envelopes default
     python bench/suite.py --sizes 10 50 --baseline none  # today's code only, no 200-drone scenes
 """
@@ -50,6 +51,7 @@ from swarmgpt.motion.registry import REGISTRY  # noqa: E402
 from swarmgpt.motion.types import Reference  # noqa: E402
 from swarmgpt.safety import Trajectories, certify  # noqa: E402
 from swarmgpt.safety import scenes  # noqa: E402
+from swarmgpt.safety.filter import KEPT_PREVIOUS  # noqa: E402
 
 ENVELOPES = {"small": (0.075, 0.075, 0.18), "default": (0.125, 0.125, 0.3)}
 HEIGHT = 1.2  # m
@@ -194,6 +196,7 @@ def run(code: Code, name: str, reference: Reference, envelope: str) -> dict:
         "speed_overshoot_between_knots_mps": round(speed_over, 4),
         "separation_overshoot_between_knots": round(separation_over, 4),
         "fallback_share": round(float((trajectories.fallback > 0).mean()), 4),
+        "kept_previous_share": round(float((trajectories.fallback == KEPT_PREVIOUS).mean()), 4),
         "converged_share": round(float(trajectories.converged.mean()), 4),
         "iterations_mean": round(float(trajectories.iterations.mean()), 1),
         "filter_wall_s": round(wall, 2),
@@ -208,7 +211,7 @@ def main(argv: list[str] | None = None) -> None:
                         help="largest swarm size run is the largest given")
     parser.add_argument("--seeds", type=int, nargs="*", default=[0, 1, 2], help="random-plan seeds")
     parser.add_argument("--envelopes", nargs="*", default=list(ENVELOPES), choices=list(ENVELOPES))
-    parser.add_argument("--baseline", default="838c3cb", help="git revision to compare with, or 'none'")
+    parser.add_argument("--baseline", default="3d12026", help="git revision to compare with, or 'none'")
     args = parser.parse_args(argv)
     codes = [Code("today", swarmgpt)]
     if args.baseline != "none":

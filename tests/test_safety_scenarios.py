@@ -177,3 +177,24 @@ def test_reference_for_another_swarm_is_refused():
     reference = scenes.reference_from_waypoints(np.array([0.0, 2.0]), np.stack([start, start], axis=1))
     with pytest.raises(SafetyInputError, match="expected \\(4, T, 3\\)"):
         filter_reference(reference, _config(scenes.grid(4, 0.8, 1.0)))
+
+
+def test_a_solve_starved_of_iterations_makes_drones_late_never_unsafe():
+    """8 drones crossing through the centre of a 1.4 m circle at a small envelope, with 60
+    iterations per attempt: most solves cannot meet their beats and end on a fallback. A plan is committed only if it keeps every
+    limit where it is about to be flown, else the drone keeps its previous plan (which the other
+    drones planned around), so the show comes out late but safe to fly. (Committing the best
+    unconverged attempt instead, as before, collided here: minimum scaled distance 0.83.)"""
+    from swarmgpt.safety.filter import KEPT_PREVIOUS
+
+    reference = scenes.antipodal_swap(8, 0.7, 1.2, 3.0)
+    start = reference.pos[:, 0]
+    config = SwarmConfig(positions=start, arena=arena_for(np.concatenate([start, reference.waypoint_pos.reshape(-1, 3)])),
+                         radii=(0.075, 0.075, 0.18)).with_filter(max_iterations=60)
+    trajectories, report = _filter_and_certify(reference, config)
+    assert (trajectories.fallback > 0).mean() > 0.5 and not trajectories.converged.all()
+    assert (trajectories.fallback == KEPT_PREVIOUS).any()
+    assert report.safe, [v.message for v in report.violations]
+    assert report.min_scaled_distance >= 1.0
+    # Late, and the certificate says so: the beats it missed are named.
+    assert not report.on_beat and report.counts.get("waypoint", 0) > 0

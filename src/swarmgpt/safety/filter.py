@@ -13,7 +13,10 @@ cost, 2 the reference slowed to half speed, 3 hold position); the best attempt i
 flagged. Every attempt starts from the drone's previous plan and returns its best iterate, so
 a fallback (which has no waypoint equalities) returns the previous plan, which every neighbour
 planned around, whenever that still meets every flight constraint and nothing better was found.
-The certificate (:func:`swarmgpt.safety.certify`) decides whether the result is safe.
+No plan is committed that breaks a limit on its committed rows (the first intervals, which the
+next solves can no longer change) when the previous plan keeps them: the drone then keeps its
+previous plan (level 4), late rather than unsafe. The certificate (:func:`swarmgpt.safety.certify`)
+decides whether the result is safe.
 
 The state of the filter is data (:class:`FilterState`), a step is a pure jitted function of it,
 and :func:`filter_reference` is the thin shell that loops and reports progress.
@@ -33,12 +36,14 @@ from swarmgpt.errors import ConfigError
 from swarmgpt.motion.types import Reference
 from swarmgpt.safety.flown import dense_from_knots, interpolation_weights
 from swarmgpt.safety.problem import HorizonData, SolverSettings, build_horizon, solver_settings
-from swarmgpt.safety.solver import DroneProblem, SolveResult, solve
+from swarmgpt.safety.solver import DroneProblem, SolveResult, knots_of_plan, plan_violation, solve
 from swarmgpt.safety.types import SafetyInputError, Trajectories
 
 #: Dense output: at least this rate, and a whole number of samples per control step.
 MIN_DENSE_RATE_HZ = 100.0
 FALLBACK_HOLD = 3
+#: No attempt kept every limit on its committed rows: the drone keeps its previous plan.
+KEPT_PREVIOUS = 4
 #: Share of the soft-waypoint weight at fallback 2: a pull weak enough to give way to neighbours
 #: where the full pull (fallback 1) finds no feasible plan, strong enough to keep approaching.
 SLOW_WAYPOINT_PULL = 0.1
@@ -173,25 +178,47 @@ def _attempt(data: HorizonData, settings: SolverSettings, problem: DroneProblem,
 
 
 def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
-    """Returns the first converged attempt (or the best-scoring one), its fallback level and
-    the iterations spent on all attempts."""
+    """Returns the plan to commit, its fallback level and the iterations spent on all attempts.
+
+    The plan is the first converged attempt that keeps every limit on its committed rows
+    (:func:`swarmgpt.safety.solver.plan_violation`), else the best-scoring attempt that does.
+    When no attempt does, the drone keeps its previous plan (level ``KEPT_PREVIOUS``) if that
+    still does: every neighbour that solved before it in this step planned around that plan, and
+    keeping it can make the drone late, never unsafe. Only when neither keeps the limits is the
+    least-violating of the two committed (its residuals then say by how much)."""
+    committed = data.committed_rows
+
+    def keeps_limits(result: SolveResult):
+        return jnp.all(plan_violation(data, problem, settings, result.zeta, committed)[1:] <= 1.0)
+
     first = _attempt(data, settings, problem, slow, 0)
 
     def not_done(carry):
-        best, level, _, _ = carry
-        return (~best.converged) & (level < FALLBACK_HOLD)
+        best, ok, level, _, _ = carry
+        return ~(best.converged & ok) & (level < FALLBACK_HOLD)
 
     def next_level(carry):
-        best, level, used, spent = carry
+        best, ok, level, used, spent = carry
         level = level + 1
         trial = _attempt(data, settings, problem, slow, level)
-        take = trial.converged | (trial.score < best.score)
+        trial_ok = keeps_limits(trial)
+        take = jnp.where(trial_ok == ok, trial.converged | (trial.score < best.score), trial_ok)
         best = jax.tree_util.tree_map(lambda a, b: jnp.where(take, a, b), trial, best)
-        return best, level, jnp.where(take, level, used), spent + trial.iterations
+        return best, ok | trial_ok, level, jnp.where(take, level, used), spent + trial.iterations
 
-    best, _, used, spent = jax.lax.while_loop(
-        not_done, next_level, (first, jnp.asarray(0), jnp.asarray(0), first.iterations))
-    return best, used, spent
+    best, ok, _, used, spent = jax.lax.while_loop(
+        not_done, next_level, (first, keeps_limits(first), jnp.asarray(0), jnp.asarray(0), first.iterations))
+
+    kept = plan_violation(data, problem, settings, problem.warm, committed)
+    best_gap = jnp.max(plan_violation(data, problem, settings, best.zeta, committed)[1:])
+    keep = ~ok & (jnp.max(kept[1:]) < best_gap)
+    previous = SolveResult(
+        zeta=problem.warm, knots=knots_of_plan(data, problem, problem.warm), iterations=best.iterations,
+        converged=jnp.asarray(False),
+        score=jnp.max(plan_violation(data, problem, settings, problem.warm, jnp.ones_like(committed))),
+        residuals=plan_violation(data, problem, settings, problem.warm, jnp.ones_like(committed)))
+    result = jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), previous, best)
+    return result, jnp.where(keep, KEPT_PREVIOUS, used), spent
 
 
 def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,

@@ -54,6 +54,10 @@ class RowGroup(NamedTuple):
     taps: np.ndarray
 
 
+#: Intervals, from the first constrained one, that a plan commits: the next solve starts pinned
+#: to this plan's reference (value, slope, curvature) one step ahead, so the model's lag leaves it
+#: next to no say over them. A plan is only committed if these rows keep every limit.
+COMMITTED_INTERVALS = 2
 #: In-between samples are constrained on this many intervals from the first constrained one.
 #: Every interval is flown only after it has passed through them (the plan moves one interval
 #: per step), and by then its knots hardly change (the pinned input and the model's lag fix the
@@ -229,6 +233,7 @@ class HorizonData(NamedTuple):
         R constraint rows (:func:`family_operators`); rows_smooth (R₀, K+1): acceleration at the
         constrained knots (the smoothness cost).
     G_pos, G_vel, G_acc (3, R, n): the same rows as maps from η (rows_* @ P_eta per axis).
+    committed_rows (R,): 1.0 on the rows of the first COMMITTED_INTERVALS intervals, else 0.0.
     shift (11, 11): coefficients of τ ↦ p_ref(τ + dt) (the warm start).
     pin_next (3, 11): p_ref, ṗ_ref, p̈_ref at τ = dt (the next step's pinned values).
     models_A (3, 2, 2), models_B (3, 2, 2): per-axis closed-loop model.
@@ -250,6 +255,7 @@ class HorizonData(NamedTuple):
     G_pos: np.ndarray
     G_vel: np.ndarray
     G_acc: np.ndarray
+    committed_rows: np.ndarray
     shift: np.ndarray
     pin_next: np.ndarray
     models_A: np.ndarray
@@ -260,8 +266,9 @@ def family_operators(horizon: int, dt: float, subsamples: int = 1) -> dict[str, 
     """Explicit knot-space matrices of the constraint and cost rows, shape (rows, K + 1).
 
     ``position``/``velocity``/``acceleration`` rows are the constraint rows of :func:`row_groups`
-    (knots first, then each in-between fraction); ``smooth`` rows are the flown acceleration at
-    the constrained knots (the smoothness cost); ``track`` rows are knots 1 … K. The solver
+    (knots first, then each in-between fraction), ``interval`` (rows,) the interval each lies
+    in; ``smooth`` rows are the flown acceleration at the constrained knots (the smoothness
+    cost); ``track`` rows are knots 1 … K. The solver
     applies the same operators by slicing; these are for building the constant matrices and for
     tests.
     """
@@ -278,6 +285,7 @@ def family_operators(horizon: int, dt: float, subsamples: int = 1) -> dict[str, 
     ops = {name: np.concatenate(parts) for name, parts in blocks.items()}
     ops["smooth"] = blocks["acceleration"][0]
     ops["track"] = np.eye(n_knots)[1:]
+    ops["interval"] = np.concatenate([np.arange(g.r0, g.r1) for g in row_groups(horizon, dt, subsamples)])
     return ops
 
 
@@ -334,6 +342,8 @@ def build_horizon(settings: SolverSettings) -> HorizonData:
         rows_pos=ops["position"], rows_vel=ops["velocity"], rows_acc=ops["acceleration"],
         rows_smooth=ops["smooth"], G_pos=np.stack([ops["position"] @ P for P in P_eta]),
         G_vel=np.stack([ops["velocity"] @ P for P in P_eta]),
-        G_acc=np.stack([ops["acceleration"] @ P for P in P_eta]), shift=shift, pin_next=pin_next,
+        G_acc=np.stack([ops["acceleration"] @ P for P in P_eta]),
+        committed_rows=(ops["interval"] < FIRST_CONSTRAINED_KNOT + COMMITTED_INTERVALS).astype(float),
+        shift=shift, pin_next=pin_next,
         models_A=np.stack([m.A for m in models]), models_B=np.stack([m.B for m in models]),
     )

@@ -165,6 +165,38 @@ def _residuals(values: _Families, aux: _Families, masks: _Families) -> jax.Array
     ])
 
 
+def plan_violation(data: HorizonData, problem: DroneProblem, settings: SolverSettings,
+                   zeta: jax.Array, rows: jax.Array) -> jax.Array:
+    """How far the plan ``zeta`` (3, 11) breaks each family (enforced waypoints; box, speed,
+    acceleration, thrust and collision with the neighbours' current plans on the constraint rows
+    where ``rows`` (R,) is 1), relative to the family's tolerance; shape (6,), in the order of
+    :class:`SolveResult` residuals, ≤ 1 where it keeps the family's limit. It measures the plan
+    itself (its distance to each set), not a solver residual."""
+    knots = knots_of_plan(data, problem, zeta)
+    values = _knot_values(knots, problem.wp_rows, problem.nb_knots, data, settings)
+    lo, hi = jnp.asarray(settings.box_lo)[:, None], jnp.asarray(settings.box_hi)[:, None]
+    thrust = jnp.linalg.norm(values.thrust, axis=0)
+    gaps = jnp.stack([
+        jnp.max(jnp.abs(values.waypoint - problem.wp_target) * problem.wp_mask[None, :], initial=0.0),
+        jnp.max(jnp.maximum(jnp.maximum(lo - values.box, values.box - hi), 0.0) * rows),
+        jnp.max(jnp.maximum(jnp.linalg.norm(values.speed, axis=0) - settings.v_max, 0.0) * rows),
+        jnp.max(jnp.maximum(jnp.linalg.norm(values.accel, axis=0) - settings.a_max, 0.0) * rows),
+        jnp.max(jnp.maximum(jnp.maximum(thrust - settings.thrust_max, settings.thrust_min - thrust), 0.0) * rows),
+        jnp.max(jnp.maximum(1.0 - jnp.linalg.norm(values.collision, axis=1), 0.0) * rows
+                * problem.nb_mask[:, None], initial=0.0),
+    ])
+    return gaps / _tolerances(settings)
+
+
+def knots_of_plan(data: HorizonData, problem: DroneProblem, zeta: jax.Array) -> jax.Array:
+    """Predicted knot positions (3, K+1) of the plan ``zeta`` (3, 11), which must meet the
+    problem's pinned values (as the shifted previous plan does)."""
+    offset = (jnp.einsum("akp,ap->ak", data.P_pin, problem.pin)
+              + jnp.einsum("akx,ax->ak", data.P_x0, problem.x0))
+    eta = (zeta - jnp.einsum("zp,ap->az", data.pin_inverse, problem.pin)) @ data.null
+    return jnp.einsum("akn,an->ak", data.P_eta, eta) + offset
+
+
 def _tolerances(settings: SolverSettings) -> jax.Array:
     return jnp.array([settings.tol_waypoint, settings.tol_box, settings.tol_speed,
                       settings.tol_accel, settings.tol_accel, settings.tol_collision])
