@@ -10,9 +10,11 @@ happened yet.
 
 A solve that does not converge is retried with fallbacks (1 waypoint equalities softened into the
 cost, 2 the reference slowed to half speed, 3 hold position); the best attempt is kept and
-flagged. Every attempt starts from the drone's previous plan and returns its best iterate, so
-a fallback (which has no waypoint equalities) returns the previous plan, which every neighbour
-planned around, whenever that still meets every flight constraint and nothing better was found.
+flagged. Every fallback iterates from the best plan of the attempt before it (which has already
+worked its way around the neighbours: it converges in far fewer iterations than from the old
+plan) and returns its best iterate, counting from the drone's previous plan, so a fallback (which
+has no waypoint equalities) returns the previous plan, which every neighbour planned around,
+whenever that still meets every flight constraint and nothing better was found.
 No plan is committed that breaks a limit on its committed rows (the first intervals, which the
 next solves can no longer change) when the previous plan keeps them: the drone then keeps its
 previous plan (level 4), late rather than unsafe. The certificate (:func:`swarmgpt.safety.certify`)
@@ -163,7 +165,8 @@ def select_neighbours(plans: jax.Array, track: jax.Array,
     return index, mask, jnp.sum(near & before, axis=1) > m
 
 
-def _attempt(data: HorizonData, settings: SolverSettings, problem: DroneProblem, slow, level) -> SolveResult:
+def _attempt(data: HorizonData, settings: SolverSettings, problem: DroneProblem, slow, level,
+             start=None) -> SolveResult:
     """Solve at a fallback level: 0 as asked, 1 waypoint equalities softened into the cost,
     2 the reference at half speed with a gentler pull to the waypoints, 3 hold the current
     position (no waypoints).
@@ -174,7 +177,7 @@ def _attempt(data: HorizonData, settings: SolverSettings, problem: DroneProblem,
     track = jnp.where(level == 2, slow, jnp.where(level == FALLBACK_HOLD, hold, problem.track))
     pull = jnp.where(level == 1, 1.0, jnp.where(level == 2, SLOW_WAYPOINT_PULL, 0.0))
     return solve(data, problem._replace(wp_mask=problem.wp_mask & (level == 0),
-                                        wp_soft=problem.wp_mask * pull, track=track), settings)
+                                        wp_soft=problem.wp_mask * pull, track=track), settings, start)
 
 
 def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
@@ -186,10 +189,8 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
     still does: every neighbour that solved before it in this step planned around that plan, and
     keeping it can make the drone late, never unsafe. Only when neither keeps the limits is the
     least-violating of the two committed (its residuals then say by how much)."""
-    committed = data.committed_rows
-
     def keeps_limits(result: SolveResult):
-        return jnp.all(plan_violation(data, problem, settings, result.zeta, committed)[1:] <= 1.0)
+        return jnp.all(plan_violation(data, problem, settings, result.zeta)[1:] <= 1.0)
 
     first = _attempt(data, settings, problem, slow, 0)
 
@@ -200,7 +201,7 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
     def next_level(carry):
         best, ok, level, used, spent = carry
         level = level + 1
-        trial = _attempt(data, settings, problem, slow, level)
+        trial = _attempt(data, settings, problem, slow, level, best.zeta)
         trial_ok = keeps_limits(trial)
         take = jnp.where(trial_ok == ok, trial.converged | (trial.score < best.score), trial_ok)
         best = jax.tree_util.tree_map(lambda a, b: jnp.where(take, a, b), trial, best)
@@ -209,15 +210,17 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
     best, ok, _, used, spent = jax.lax.while_loop(
         not_done, next_level, (first, keeps_limits(first), jnp.asarray(0), jnp.asarray(0), first.iterations))
 
-    kept = plan_violation(data, problem, settings, problem.warm, committed)
-    best_gap = jnp.max(plan_violation(data, problem, settings, best.zeta, committed)[1:])
-    keep = ~ok & (jnp.max(kept[1:]) < best_gap)
-    previous = SolveResult(
-        zeta=problem.warm, knots=knots_of_plan(data, problem, problem.warm), iterations=best.iterations,
-        converged=jnp.asarray(False),
-        score=jnp.max(plan_violation(data, problem, settings, problem.warm, jnp.ones_like(committed))),
-        residuals=plan_violation(data, problem, settings, problem.warm, jnp.ones_like(committed)))
-    result = jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), previous, best)
+    def previous_if_better(best: SolveResult):
+        kept = plan_violation(data, problem, settings, problem.warm)
+        best_gap = jnp.max(plan_violation(data, problem, settings, best.zeta)[1:])
+        keep = jnp.max(kept[1:]) < best_gap
+        everywhere = plan_violation(data, problem, settings, problem.warm, committed_only=False)
+        previous = SolveResult(
+            zeta=problem.warm, knots=knots_of_plan(data, problem, problem.warm), iterations=best.iterations,
+            converged=jnp.asarray(False), score=jnp.max(everywhere), residuals=everywhere)
+        return jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), previous, best), keep
+
+    result, keep = jax.lax.cond(ok, lambda best: (best, jnp.asarray(False)), previous_if_better, best)
     return result, jnp.where(keep, KEPT_PREVIOUS, used), spent
 
 

@@ -56,8 +56,10 @@ class RowGroup(NamedTuple):
 
 #: Intervals, from the first constrained one, that a plan commits: the next solve starts pinned
 #: to this plan's reference (value, slope, curvature) one step ahead, so the model's lag leaves it
-#: next to no say over them. A plan is only committed if these rows keep every limit.
-COMMITTED_INTERVALS = 2
+#: little say over the first of them, and a drone that keeps its previous plan flies into the
+#: rest. A plan is only committed if these rows keep every limit. (With 2, a drone starved of
+#: iterations kept its shifted plan into a speed breach of 1.83 m/s.)
+COMMITTED_INTERVALS = 6
 #: In-between samples are constrained on this many intervals from the first constrained one.
 #: Every interval is flown only after it has passed through them (the plan moves one interval
 #: per step), and by then its knots hardly change (the pinned input and the model's lag fix the
@@ -233,7 +235,8 @@ class HorizonData(NamedTuple):
         R constraint rows (:func:`family_operators`); rows_smooth (R₀, K+1): acceleration at the
         constrained knots (the smoothness cost).
     G_pos, G_vel, G_acc (3, R, n): the same rows as maps from η (rows_* @ P_eta per axis).
-    committed_rows (R,): 1.0 on the rows of the first COMMITTED_INTERVALS intervals, else 0.0.
+    committed_pos, committed_vel, committed_acc (Rc, K+1): the rows of rows_pos, rows_vel,
+        rows_acc in the first COMMITTED_INTERVALS intervals.
     shift (11, 11): coefficients of τ ↦ p_ref(τ + dt) (the warm start).
     pin_next (3, 11): p_ref, ṗ_ref, p̈_ref at τ = dt (the next step's pinned values).
     models_A (3, 2, 2), models_B (3, 2, 2): per-axis closed-loop model.
@@ -255,7 +258,9 @@ class HorizonData(NamedTuple):
     G_pos: np.ndarray
     G_vel: np.ndarray
     G_acc: np.ndarray
-    committed_rows: np.ndarray
+    committed_pos: np.ndarray
+    committed_vel: np.ndarray
+    committed_acc: np.ndarray
     shift: np.ndarray
     pin_next: np.ndarray
     models_A: np.ndarray
@@ -331,6 +336,7 @@ def build_horizon(settings: SolverSettings) -> HorizonData:
         S_pos.append(Gp.T @ Gp)
         input_smooth.append(settings.w_input * Gi.T @ (W2 @ pin_inverse))
 
+    committed = ops["interval"] < FIRST_CONSTRAINED_KNOT + COMMITTED_INTERVALS
     fit_times = np.linspace(0.0, duration, DEGREE + 1)
     basis = bernstein_matrix(DEGREE, fit_times, duration, 0)
     shift = np.linalg.solve(basis, bernstein_matrix(DEGREE, fit_times + dt, duration, 0))
@@ -343,7 +349,8 @@ def build_horizon(settings: SolverSettings) -> HorizonData:
         rows_smooth=ops["smooth"], G_pos=np.stack([ops["position"] @ P for P in P_eta]),
         G_vel=np.stack([ops["velocity"] @ P for P in P_eta]),
         G_acc=np.stack([ops["acceleration"] @ P for P in P_eta]),
-        committed_rows=(ops["interval"] < FIRST_CONSTRAINED_KNOT + COMMITTED_INTERVALS).astype(float),
+        committed_pos=ops["position"][committed], committed_vel=ops["velocity"][committed],
+        committed_acc=ops["acceleration"][committed],
         shift=shift, pin_next=pin_next,
         models_A=np.stack([m.A for m in models]), models_B=np.stack([m.B for m in models]),
     )

@@ -165,24 +165,27 @@ def _residuals(values: _Families, aux: _Families, masks: _Families) -> jax.Array
     ])
 
 
-def plan_violation(data: HorizonData, problem: DroneProblem, settings: SolverSettings,
-                   zeta: jax.Array, rows: jax.Array) -> jax.Array:
+def plan_violation(data: HorizonData, problem: DroneProblem, settings: SolverSettings, zeta: jax.Array,
+                   committed_only: bool = True) -> jax.Array:
     """How far the plan ``zeta`` (3, 11) breaks each family (enforced waypoints; box, speed,
-    acceleration, thrust and collision with the neighbours' current plans on the constraint rows
-    where ``rows`` (R,) is 1), relative to the family's tolerance; shape (6,), in the order of
-    :class:`SolveResult` residuals, ≤ 1 where it keeps the family's limit. It measures the plan
-    itself (its distance to each set), not a solver residual."""
+    acceleration, thrust and collision with the neighbours' current plans, on the committed rows
+    ``data.committed_*`` or on every constraint row), relative to the family's tolerance;
+    shape (6,), in the order of :class:`SolveResult` residuals, ≤ 1 where it keeps the family's
+    limit. It measures the plan itself (its distance to each set), not a solver residual."""
     knots = knots_of_plan(data, problem, zeta)
-    values = _knot_values(knots, problem.wp_rows, problem.nb_knots, data, settings)
+    rows = ((data.committed_pos, data.committed_vel, data.committed_acc) if committed_only
+            else (data.rows_pos, data.rows_vel, data.rows_acc))
+    values = _knot_values(knots, problem.wp_rows, problem.nb_knots, data._replace(
+        rows_pos=rows[0], rows_vel=rows[1], rows_acc=rows[2]), settings)
     lo, hi = jnp.asarray(settings.box_lo)[:, None], jnp.asarray(settings.box_hi)[:, None]
     thrust = jnp.linalg.norm(values.thrust, axis=0)
     gaps = jnp.stack([
         jnp.max(jnp.abs(values.waypoint - problem.wp_target) * problem.wp_mask[None, :], initial=0.0),
-        jnp.max(jnp.maximum(jnp.maximum(lo - values.box, values.box - hi), 0.0) * rows),
-        jnp.max(jnp.maximum(jnp.linalg.norm(values.speed, axis=0) - settings.v_max, 0.0) * rows),
-        jnp.max(jnp.maximum(jnp.linalg.norm(values.accel, axis=0) - settings.a_max, 0.0) * rows),
-        jnp.max(jnp.maximum(jnp.maximum(thrust - settings.thrust_max, settings.thrust_min - thrust), 0.0) * rows),
-        jnp.max(jnp.maximum(1.0 - jnp.linalg.norm(values.collision, axis=1), 0.0) * rows
+        jnp.max(jnp.maximum(jnp.maximum(lo - values.box, values.box - hi), 0.0)),
+        jnp.max(jnp.maximum(jnp.linalg.norm(values.speed, axis=0) - settings.v_max, 0.0)),
+        jnp.max(jnp.maximum(jnp.linalg.norm(values.accel, axis=0) - settings.a_max, 0.0)),
+        jnp.max(jnp.maximum(jnp.maximum(thrust - settings.thrust_max, settings.thrust_min - thrust), 0.0)),
+        jnp.max(jnp.maximum(1.0 - jnp.linalg.norm(values.collision, axis=1), 0.0)
                 * problem.nb_mask[:, None], initial=0.0),
     ])
     return gaps / _tolerances(settings)
@@ -279,13 +282,20 @@ def _relative_residuals(values, aux, problem, settings):
 
 
 def initial_iterate(data: HorizonData, problem: DroneProblem, settings: SolverSettings,
-                    ctx: SolveContext) -> Iterate:
-    """The warm start: η from the shifted previous plan, auxiliaries projected, multipliers 0."""
+                    ctx: SolveContext, start: jax.Array | None = None) -> Iterate:
+    """The warm start: η from ``start`` (3, 11), by default the shifted previous plan,
+    auxiliaries projected, multipliers 0. The best iterate so far is the shifted previous plan
+    (see :func:`solve`)."""
     eta0 = (problem.warm - ctx.zeta_pinned) @ data.null
     values0 = _family_values(eta0, ctx, data, settings)
     aux0 = _project(values0, problem, settings)
     residuals0 = _relative_residuals(values0, aux0, problem, settings)
-    return Iterate(eta=eta0, aux=aux0, lam=jax.tree_util.tree_map(jnp.zeros_like, values0),
+    if start is not None:
+        eta_start = (start - ctx.zeta_pinned) @ data.null
+        aux_start = _project(_family_values(eta_start, ctx, data, settings), problem, settings)
+    else:
+        eta_start, aux_start = eta0, aux0
+    return Iterate(eta=eta_start, aux=aux_start, lam=jax.tree_util.tree_map(jnp.zeros_like, values0),
                    rho=jnp.asarray(settings.rho_start), iteration=jnp.asarray(0),
                    score=jnp.max(residuals0), step=jnp.asarray(jnp.inf), best_eta=eta0,
                    best_score=jnp.max(residuals0), best_residuals=residuals0)
@@ -320,8 +330,11 @@ def am_iteration(data: HorizonData, problem: DroneProblem, settings: SolverSetti
                    best_residuals=jnp.where(better, residuals, it.best_residuals))
 
 
-def solve(data: HorizonData, problem: DroneProblem, settings: SolverSettings) -> SolveResult:
-    """Solve one drone's horizon problem from its warm start; returns the best iterate found."""
+def solve(data: HorizonData, problem: DroneProblem, settings: SolverSettings,
+          start: jax.Array | None = None) -> SolveResult:
+    """Solve one drone's horizon problem; returns the best iterate found, the shifted previous
+    plan if none beats it. Iterates start from ``start`` (3, 11) (default that plan): a fallback
+    starts where the attempt before it got to, which is nearer its answer than the old plan."""
     ctx = prepare(data, problem, settings)
 
     def keep_going(it: Iterate):
@@ -329,7 +342,7 @@ def solve(data: HorizonData, problem: DroneProblem, settings: SolverSettings) ->
         return ~settled & (it.iteration < settings.max_iterations)
 
     final = jax.lax.while_loop(keep_going, lambda it: am_iteration(data, problem, settings, ctx, it),
-                               initial_iterate(data, problem, settings, ctx))
+                               initial_iterate(data, problem, settings, ctx, start))
     zeta = ctx.zeta_pinned + final.best_eta @ data.null.T
     return SolveResult(zeta=zeta, knots=_knots(data, ctx, final.best_eta), iterations=final.iteration,
                        converged=final.best_score <= 1.0, score=final.best_score,
