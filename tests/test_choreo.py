@@ -24,6 +24,8 @@ from swarmgpt.errors import ChoreographyError, SwarmGPTError
 from swarmgpt.motion import REGISTRY, parse_choreography
 from swarmgpt.music.types import Section, analysis_from_beats
 
+from choreo_backends import FirstChoiceBackend
+
 
 def sectioned(n_beats: int, bpm: float, energies: list[float]):
     """A synthetic song of equal sections with the given loudness (dBFS)."""
@@ -109,11 +111,9 @@ def test_analysis_until_keeps_the_beats_so_far():
 # -- schemas -------------------------------------------------------------------------------
 def test_every_schema_is_valid_and_compiles_to_a_llama_grammar(trio):
     beats = [0, 2, 4, 6, 8]
-    levels = {}
-    for option in part_options(REGISTRY, decision_primitives(REGISTRY), trio.positions, 4.0, trio):
-        levels.setdefault(option.primitive, []).append(option.params)
-    assert len(levels) >= 10
-    for schema in (actions_schema(REGISTRY, 3, beats), decision_schema(levels),
+    offered = sorted({o.primitive for o in part_options(REGISTRY, decision_primitives(REGISTRY), trio.positions, 4.0, trio)})
+    assert len(offered) >= 10
+    for schema in (actions_schema(REGISTRY, 3, beats), decision_schema(offered),
                    waypoints_schema(3, beats[1:], trio.arena.lo, trio.arena.hi)):
         jsonschema.Draft202012Validator.check_schema(schema)
         # from_json_schema raises on what llama.cpp cannot turn into a grammar.
@@ -189,9 +189,10 @@ def test_worked_example_is_a_valid_choreography(protocol):
     session = DesignSession(song, config, protocol=protocol)
     example = _Composer(session)._example()
     assert json.dumps(example) in _Composer(session).system
-    if protocol == "decision":
+    if protocol == "decision":  # the model names the primitive, the designer sets its values
+        assert list(example) == ["primitive"]
         actions = [{"primitive": example["primitive"], "drones": "all", "start_beat": 0,
-                    "end_beat": 12, "params": example["params"]}]
+                    "end_beat": 12, "params": dict(REGISTRY[example["primitive"]].example)}]
     else:
         actions = example["actions"]
     choreography = parse_choreography({"actions": actions}, song, config)
@@ -324,19 +325,28 @@ def test_a_correction_resends_only_the_latest_answer_and_report(song, trio):
     assert [a.answer for a in caught.value.attempts] == answers  # every answer is still kept
 
 
+class ValuesFirstBackend(FirstChoiceBackend):
+    """Not a language model: first answers its first allowed primitive with values of its own
+    (which a decision may not give), then as FirstChoiceBackend."""
+
+    def complete(self, messages, schema=None, *, max_tokens=0, seed=0):
+        if not self.requests:
+            self.first = json.dumps({"primitive": schema["properties"]["primitive"]["enum"][0],
+                                     "params": {"turns": 3}})
+        return super().complete(messages, schema, max_tokens=max_tokens, seed=seed)
+
+
 def test_a_decision_that_fails_takes_its_primitive_off_the_menu(trio):
-    # Each value flies on its own with the others at their example values; the largest of
-    # all together is too fast.
     song = analysis_from_beats(np.arange(17) * 0.5)  # one part of 8 s
-    greedy = {"turns": 3, "radius_factor": 3, "rise_m": 2}  # far too fast: never offered
-    backend = FirstChoiceBackend(first=json.dumps({"primitive": "spiral", "params": greedy}))
-    result = design(song, trio, "spirals", backend)
-    assert any("at params:" in p and "is not one of" in p for p in result.attempts[0].problems)
-    offered = [b["properties"]["primitive"]["const"] for b in backend.schemas[1]["anyOf"]]
-    first = [b["properties"]["primitive"]["const"] for b in backend.schemas[0]["anyOf"]]
-    assert "spiral" in first and offered == [p for p in first if p != "spiral"]
+    backend = ValuesFirstBackend()
+    result = design(song, trio, "x", backend)
+    # The model names the primitive; its values are the designer's, never the model's.
+    assert any("params" in p for p in result.attempts[0].problems)
+    first = backend.schemas[0]["properties"]["primitive"]["enum"]
+    offered = backend.schemas[1]["properties"]["primitive"]["enum"]
+    assert len(first) > 1 and offered == first[1:]
     assert backend.requests[1][-1]["content"].splitlines()[-2] == (
-        "Pick another primitive than spiral: one of " + ", ".join(offered) + ".")
+        f"Pick another primitive than {first[0]}: one of " + ", ".join(offered) + ".")
     assert result.choreography.actions[0].primitive == offered[0]
 
 
@@ -348,29 +358,11 @@ def test_parts_are_merged_into_one_contiguous_choreography(trio):
     assert [(a.start_beat, a.end_beat) for a in actions] == [(0, 16), (16, 31)]
     # The reading is the project's, from the music (the words "x" say nothing).
     assert result.choreography.reading.startswith("Music: ") and "could not read" in result.choreography.reading
-    # The second part's prompt starts from where the first left the drones.
-    assert "The drones at beat 16: 3 drones" in backend.requests[1][1]["content"]
+    # Each part's prompt is its own music: the second part's loudness, not the first's.
+    assert "beats 16-31" in backend.requests[1][1]["content"] and "loudness -9 dBFS" in backend.requests[1][1]["content"]
     # The first part's primitive may not come back in the second.
     allowed = backend.requests[1][1]["content"].split("Primitives allowed in this part: ")[1].split(".")[0]
     assert actions[0].primitive not in allowed.split(", ") and actions[1].primitive in allowed.split(", ")
-
-
-class FirstChoiceBackend(ScriptedBackend):
-    """Not a language model: answers a decision schema with its first primitive and the first
-    value of every parameter, to drive many parts through the loop quickly."""
-
-    def __init__(self, first: str | None = None):
-        super().__init__([], model="first-choice")
-        self.first = first
-
-    def complete(self, messages, schema=None, *, max_tokens=0, seed=0):
-        self.requests.append([dict(m) for m in messages])
-        self.schemas.append(schema)
-        if self.first is not None and len(self.requests) == 1:
-            return Completion(self.first, self.model_name, 0.0)
-        branch = schema["anyOf"][0]["properties"]
-        text = json.dumps({"primitive": branch["primitive"]["const"], "params": branch["params"]["enum"][0]})
-        return Completion(text, self.model_name, 0.0)
 
 
 def test_a_long_song_is_designed_in_parts_of_bounded_size(trio):

@@ -17,6 +17,8 @@ from swarmgpt.motion import REGISTRY, render
 from swarmgpt.music.energy import span_energy
 from swarmgpt.music.types import Section, analysis_from_beats
 
+from choreo_backends import FirstChoiceBackend
+
 PARAPHRASES = json.loads((Path(__file__).parent / "data" / "paraphrases.json").read_text())
 
 
@@ -118,19 +120,6 @@ def test_music_energy_follows_loudness_and_tempo():
     slow = span_energy(sectioned(70, [-24, -24]), [(0, 16), (16, 31)])
     fast = span_energy(sectioned(140, [-12, -12]), [(0, 16), (16, 31)])
     assert fast.mean() > slow.mean() + 0.3
-
-
-class FirstChoiceBackend(ScriptedBackend):
-    """Not a language model: answers a decision schema with its first listed option."""
-
-    def __init__(self):
-        super().__init__([], model="first-choice")
-
-    def complete(self, messages, schema=None, *, max_tokens=0, seed=0):
-        self.requests.append([dict(m) for m in messages])
-        branch = schema["anyOf"][0]["properties"]
-        return Completion(json.dumps({"primitive": branch["primitive"]["const"],
-                                      "params": branch["params"]["enum"][0]}), self.model_name, 0.0)
 
 
 @pytest.fixture(scope="module")

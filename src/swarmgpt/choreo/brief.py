@@ -501,11 +501,21 @@ SPEED_FLOOR = 0.05
 CIRCLING_FLOOR = 0.15
 
 
+#: Energy where the target speed starts to rise, and the share of the top speed it reaches at
+#: energy 1 (besides a 2 % floor).
+_ENERGY_FLOOR, _TOP_SHARE = 0.1, 0.36
+
+
 def target_speed(level: float, v_max: float) -> float:
-    """The mean speed (m/s) of an energy level in [0, 1]: 0 holds still, 1 about 0.45× the top
-    speed (an eased motion peaks at ~1.9× its mean). Convex, so that a lively song flies about
-    twice as fast as a slow one whose energy is a third lower."""
-    return float(v_max * (0.03 + 0.42 * max(level, 0.0) ** 1.6)) if level > 0 else 0.0
+    """The mean speed (m/s) of an energy level in [0, 1]: 0 holds still, 1 about 0.38× the top
+    speed. A smoothstep: steep in the middle, so that a lively song (energy ~0.67) flies more
+    than twice as fast as a slow one (~0.40), and flat at the top, where a part of a few
+    seconds has few options fast enough (an eased motion peaks at ~1.9× its mean), so that the
+    loudest parts still get what they ask."""
+    if level <= 0:
+        return 0.0
+    x = float(np.clip((level - _ENERGY_FLOOR) / (1.0 - _ENERGY_FLOOR), 0.0, 1.0))
+    return float(v_max * (0.02 + _TOP_SHARE * x * x * (3.0 - 2.0 * x)))
 
 
 def speed_band(level: float, v_max: float) -> tuple[float, float]:

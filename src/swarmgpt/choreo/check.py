@@ -22,6 +22,12 @@ from swarmgpt.choreo.measures import Measures
 #: Options offered to the model per part, and per primitive among them.
 OFFERED = 5
 PER_PRIMITIVE = 1
+#: A first design's options keep within this factor of the part's target speed where at
+#: least :data:`TRACK_CHOICES` do (else the closest that many): the speed band alone let the
+#: model pick 1.4x the target in a mid part and 0.7x in the loud one, and the song's loud
+#: parts came out no faster than its middling ones.
+TRACK = 1.15
+TRACK_CHOICES = 2
 FORMATION_OR_HOLD = ("formation", "hold")
 #: Primitives named for turning: asked for, they must visibly turn (this circling share).
 TURNING = frozenset({"rotate", "spiral", "spiral_speed", "helix", "twister"})
@@ -185,6 +191,16 @@ def choose(options: Sequence[Option], kinds: dict[str, str], goal: Goal, before:
         return _miss(goal, o, before, v_max) + 0.05 * end + 2.0 * crowded
 
     good = [o for o in pool if fits(o)]
+    if before is None:
+        by_speed = sorted(good, key=lambda o: _miss(goal, o, None, v_max))
+        close = [o for o in by_speed if _miss(goal, o, None, v_max) <= math.log(TRACK)]
+        if len({o.primitive for o in close}) < TRACK_CHOICES:
+            nearest: list[Option] = []  # the closest option of each primitive, closest first
+            for option in by_speed:
+                if all(n.primitive != option.primitive for n in nearest):
+                    nearest.append(option)
+            close = nearest[:TRACK_CHOICES] + [o for o in close if o not in nearest[:TRACK_CHOICES]]
+        good = close
     ranked = sorted(good or pool, key=rank)
     # Nothing meets the goal: offer only the closest, so the model cannot pick a step back.
     keep = OFFERED if good else 1

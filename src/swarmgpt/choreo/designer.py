@@ -50,6 +50,8 @@ VARIETY_WINDOW = 2
 _TOKENS_PER_ACTION = 110
 _TOKENS_PER_POINT = 14
 _ANSWER_OVERHEAD = 120
+#: A decision names one primitive: about 8 tokens.
+DECISION_ANSWER_TOKENS = 32
 WAYPOINT_ANSWER_TOKENS = 2000
 
 
@@ -272,8 +274,7 @@ class _Composer:
                                   {"beat": 4, "positions": [[-30, 0, 150], [30, 0, 150]]}]}
         with_example = [n for n in self.names if REGISTRY[n].example]
         if self.kind == "decision":
-            name = with_example[0]
-            return {"primitive": name, "params": dict(REGISTRY[name].resolve(REGISTRY[name].example))}
+            return {"primitive": with_example[0]}
         formation = next(n for n in with_example if REGISTRY[n].kind == "formation")
         motion = next(n for n in with_example if REGISTRY[n].kind == "motion" and REGISTRY[n].drone_count is None)
         hold = next(n for n in self.names if REGISTRY[n].kind == "hold")
@@ -289,10 +290,10 @@ class _Composer:
 
     def options(self, part: Part, start: np.ndarray, goal: Goal, before: Measures | None,
                 want: tuple[str, ...], recent: Sequence[str], old_end: np.ndarray | None,
-                allowed: set[str] | None) -> tuple[dict[str, list[dict[str, Any]]], list[Option], bool]:
+                allowed: set[str] | None) -> tuple[dict[str, dict[str, Any]], list[Option], bool]:
         """Decision protocol: the options offered for this part (flyable, within its goal where
-        any is), as {primitive: [parameter sets]}; the options themselves; and whether they meet
-        the goal."""
+        any is), as {primitive: its parameter values}; the options themselves; and whether they
+        meet the goal."""
         duration = self.duration(part)
         found = part_options(REGISTRY, self.names, start, duration, self.config)
         kinds = {name: REGISTRY[name].kind for name in self.names}
@@ -300,16 +301,14 @@ class _Composer:
                                      recent[-VARIETY_WINDOW:], old_end, allowed,
                                      (self.config.arena.lo, self.config.arena.hi),
                                      lambda o: flies_exactly(REGISTRY[o.primitive], o.params, start, duration, self.config))
-        menu: dict[str, list[dict[str, Any]]] = {}
-        for option in offered:
-            menu.setdefault(option.primitive, []).append(option.params)
-        return menu or {n: [{}] for n in self.names if REGISTRY[n].kind == "hold"}, offered, fits
+        menu = {option.primitive: option.params for option in offered}  # one option per primitive
+        return menu or {n: {} for n in self.names if REGISTRY[n].kind == "hold"}, offered, fits
 
     def schema(self, part: Part, levels: Mapping[str, Any]) -> tuple[dict[str, Any], int]:
         """The answer schema of ``part`` and a token budget for the answer."""
         n = self.config.n_drones
         if self.kind == "decision":
-            return decision_schema(levels), _ANSWER_OVERHEAD + 60
+            return decision_schema(list(levels)), DECISION_ANSWER_TOKENS
         if self.kind == "actions":
             return (actions_schema(REGISTRY, n, part.grid),
                     _ANSWER_OVERHEAD + _TOKENS_PER_ACTION * max(4, len(part.grid)))
@@ -326,17 +325,19 @@ class _Composer:
         actions = [a.to_dict() for a in choreography.actions
                    if part.start_beat <= a.start_beat < part.end_beat]
         if self.kind == "decision" and actions:
-            return json.dumps({"primitive": actions[0]["primitive"], "params": actions[0]["params"]})
+            return json.dumps({"primitive": actions[0]["primitive"]})
         return json.dumps({"actions": actions})
 
     # -- checking an answer ----------------------------------------------------------------
-    def items(self, data: dict[str, Any], part: Part) -> tuple[list[dict[str, Any]], list[str]]:
+    def items(self, data: dict[str, Any], part: Part, menu: Mapping[str, dict[str, Any]]
+              ) -> tuple[list[dict[str, Any]], list[str]]:
         """The answer as choreography items (actions or waypoints, SI) and the problems the
-        schema cannot see (beats without an action, drones sent to one point)."""
+        schema cannot see (beats without an action, drones sent to one point); a decision's
+        values come from the ``menu`` it chose from."""
         n = self.config.n_drones
         if self.kind == "decision":
             return [{"primitive": data["primitive"], "drones": "all", "start_beat": part.start_beat,
-                     "end_beat": part.end_beat, "params": data["params"]}], []
+                     "end_beat": part.end_beat, "params": dict(menu[data["primitive"]])}], []
         if self.kind == "actions":
             spans = [(range(n) if a["drones"] == "all" else a["drones"], a["start_beat"], a["end_beat"])
                      for a in data["actions"]]
@@ -391,7 +392,7 @@ Verifier = Callable[[Reference, list[dict[str, Any]]], list[str]]
 
 
 def _ask_part(composer: _Composer, backend: Backend, conversation: list[Message], part: Part,
-              levels: dict[str, list[dict[str, Any]]], accepted: list[dict[str, Any]],
+              levels: dict[str, dict[str, Any]], accepted: list[dict[str, Any]],
               version: int, max_corrections: int, attempts: list[Attempt],
               on_attempt: Callable[[Attempt], None], verify: Verifier | None = None) -> _PartOutcome:
     """Ask for one part until an answer validates and meets the brief, or the corrections run
@@ -417,7 +418,7 @@ def _ask_part(composer: _Composer, backend: Backend, conversation: list[Message]
         if not outcome.problems:
             outcome.problems = feedback.schema_problems(outcome.data, schema)
         if not outcome.problems:
-            outcome.items, outcome.problems = composer.items(outcome.data, part)
+            outcome.items, outcome.problems = composer.items(outcome.data, part, levels)
         if not outcome.problems:
             outcome.reference, outcome.problems = composer.validate(accepted + outcome.items, part)
         if not outcome.problems and verify is not None:
@@ -535,7 +536,7 @@ def _compose(session: DesignSession, request: str, backend: Backend, max_correct
                 recent += [a["primitive"] for a in kept]
                 positions = composer.end_positions(reference, piece)
                 continue
-        levels: dict[str, list[dict[str, Any]]] = {}
+        levels: dict[str, dict[str, Any]] = {}
         fits = True
         if composer.kind == "decision":
             old_end = _end_of(before_reference, times, span[1]) if before_reference is not None else None

@@ -47,16 +47,15 @@ def _range_text(param: Any) -> str:
 def catalogue(registry: Mapping[str, Any], names: Sequence[str] | None = None,
               detail: bool = True) -> str:
     """The primitive catalogue: one line per primitive (all, or ``names``); with ``detail``
-    one more line per parameter (unit, range, default, meaning), else the parameter names and
-    units on the primitive's line."""
+    one more line per parameter (unit, range, default, meaning), else the meaning alone (a
+    decision names a primitive; the designer sets its values)."""
     lines = []
     for name in names or list(registry):
         primitive = registry[name]
         count = f"; exactly {primitive.drone_count} drone(s)" if primitive.drone_count else ""
         head = f"- {primitive.name} ({primitive.kind}{count}): {primitive.meaning}"
         if not detail:
-            params = ", ".join(p.name + (f" ({p.unit})" if p.unit else "") for p in primitive.params)
-            lines.append(head + (f"; params: {params}" if params else ""))
+            lines.append(head)
             continue
         lines.append(head)
         for p in primitive.params:
@@ -129,8 +128,8 @@ def rules(protocol: AnswerKind) -> str:
         lines.append("- Every drone has exactly one action at every beat of the part; use a "
                      "'hold' kind of primitive to stay still. Drones are 'all' or a list of numbers.")
     if protocol == "decision":
-        lines.append("- Pick one primitive for the whole part and one of its listed parameter sets; "
-                     "every listed choice flies and fits what was asked.")
+        lines.append("- Pick one of the primitives allowed for the part; each is set to fly and to fit "
+                     "what was asked.")
     if protocol == "waypoints":
         lines.append("- Give every drone's [x, y, z] in whole centimetres at every listed beat.")
     lines.append("- Match the music: calm, quiet parts slow and small; loud, novel parts big and fast.")
@@ -160,8 +159,10 @@ def system_prompt(registry: Mapping[str, Any], protocol: AnswerKind, example: di
     evaluates it once per process and reuses its cache."""
     sections = [TASK if protocol == "decision" else f"{TASK} {READING}", "Rules:\n" + rules(protocol)]
     if protocol != "waypoints":
-        # A decision's values come from lists in its schema; ranges would only cost tokens.
-        sections.append("Motion primitives (name (kind): meaning; parameters):\n"
+        # A decision names a primitive and the designer sets its values: ranges would only
+        # cost tokens.
+        heading = "name (kind): meaning" if protocol == "decision" else "name (kind): meaning; parameters"
+        sections.append(f"Motion primitives ({heading}):\n"
                         + catalogue(registry, names, detail=protocol != "decision"))
     sections.append("Example answer:\n" + json.dumps(example))
     return "\n\n".join(sections)
@@ -183,11 +184,10 @@ def part_prompt(analysis: MusicAnalysis, config: SwarmConfig, part: Part, n_part
     times = analysis.beat_times
     every = part.grid[1] - part.grid[0] if len(part.grid) > 1 else 1
     if protocol == "decision":
-        # Every listed option already flies and fits the brief: the model needs the part's
+        # Every allowed primitive already flies and fits the brief: the model needs the part's
         # music and the wishes, not the whole song (a shorter prompt is most of the speed of a
-        # small local model).
-        return "\n".join(_decision_lines(analysis, part, n_parts, positions, request, history, current,
-                                          allowed, brief))
+        # small local model: ~18 ms a prompt token on a shared core).
+        return "\n".join(_decision_lines(analysis, part, n_parts, request, history, current, allowed, brief))
     lines = [song_overview(analysis), limits(config, analysis, every), "",
              f"Part {part.index + 1} of {n_parts}: section {part.label}{part.section}, beats "
              f"{part.start_beat} to {part.end_beat} ({_number(times[part.start_beat], 1)}-"
@@ -204,19 +204,17 @@ def part_prompt(analysis: MusicAnalysis, config: SwarmConfig, part: Part, n_part
     return "\n".join(lines)
 
 
-def _decision_lines(analysis: MusicAnalysis, part: Part, n_parts: int, positions: np.ndarray, request: str,
+def _decision_lines(analysis: MusicAnalysis, part: Part, n_parts: int, request: str,
                     history: Sequence[str], current: str | None, allowed: Sequence[str] | None,
                     brief: str) -> list[str]:
-    times = analysis.beat_times
+    """A decision's message: the part's music in one line, then the wishes. Where the drones
+    are is left out (every allowed primitive is already set to fly from there), and numbers
+    are rounded: a small model reads each digit as a token."""
     beats = slice(part.start_beat, part.end_beat + 1)
     power = np.power(10.0, analysis.beat_dbfs[beats] / 10.0).mean()
-    lines = [f"Song: {_number(analysis.duration, 1)} s, tempo {_number(analysis.tempo_bpm, 1)} BPM.",
-             f"Part {part.index + 1} of {n_parts}: section {part.label}{part.section}, beats "
-             f"{part.start_beat} to {part.end_beat} ({_number(times[part.start_beat], 1)}-"
-             f"{_number(times[part.end_beat], 1)} s), loudness {_number(10 * np.log10(max(power, 1e-12)), 1)} dBFS, "
-             f"novelty {_number(float(analysis.beat_novelty[beats].mean()))}, chords "
-             f"{chord_reading(analysis.beat_chords[beats])}.",
-             "The drones at beat " + str(part.start_beat) + ": " + swarm_state(positions, "decision")]
+    lines = [f"Part {part.index + 1} of {n_parts}: section {part.label}, beats {part.start_beat}-{part.end_beat}, "
+             f"tempo {analysis.tempo_bpm:.0f} BPM, loudness {10 * np.log10(max(power, 1e-12)):.0f} dBFS, "
+             f"{chord_reading(analysis.beat_chords[beats]).split(' (')[0]}."]
     return lines + _wishes(request, history, current, allowed, brief)
 
 

@@ -94,20 +94,12 @@ def actions_schema(registry: Registry, n_drones: int, beats: Sequence[int],
     }, ("reading", "actions"))
 
 
-def decision_schema(options: Mapping[str, Sequence[Mapping[str, Any]]]) -> dict[str, Any]:
-    """An answer choosing one primitive for a whole part, with one of its listed parameter sets.
-
-    Args:
-        options: {primitive name: [parameter values, ...]}, every set flyable and within the
-            brief (see :func:`swarmgpt.choreo.levels.part_options`).
-    """
-    branches = []
-    for name, sets in options.items():
-        branches.append(_params_object({
-            "primitive": {"const": name},
-            "params": {"enum": [dict(v) for v in sets]},
-        }, ("primitive", "params")))
-    return {"anyOf": branches}
+def decision_schema(primitives: Sequence[str]) -> dict[str, Any]:
+    """An answer choosing one primitive for a whole part: its name only. The designer offers
+    one parameter set per primitive (flyable and within the brief, see
+    :func:`swarmgpt.choreo.check.choose`) and fills it in, so the model writes about 8 tokens
+    instead of about 40 (each one a forward pass of a small local model)."""
+    return _params_object({"primitive": {"enum": list(primitives)}}, ("primitive",))
 
 
 def waypoints_schema(n_drones: int, beats: Sequence[int], lower: np.ndarray,

@@ -23,7 +23,9 @@ SLOW_BPM, FAST_BPM = 60.0, 140.0
 BUSY_ONSETS_PER_S = 4.0
 #: Below this loudness range (dB) a song has no contrast of its own: the relative term is 0.5.
 FLAT_RANGE_DB = 3.0
-WEIGHTS = {"relative_loudness": 0.4, "loudness": 0.15, "onsets": 0.2, "tempo": 0.25}
+#: The song's own loudness contrast leads (a busy but quieter verse must not outrun a loud
+#: chorus: the demo's verse has twice the chorus's onsets); tempo sets songs apart.
+WEIGHTS = {"relative_loudness": 0.5, "loudness": 0.1, "onsets": 0.1, "tempo": 0.3}
 
 
 def mean_dbfs(dbfs: np.ndarray) -> float:
