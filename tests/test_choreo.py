@@ -22,6 +22,8 @@ from swarmgpt.choreo.schema import actions_schema, decision_schema, waypoints_sc
 from swarmgpt.config import config_from_dict, load_config
 from swarmgpt.errors import ChoreographyError, SwarmGPTError
 from swarmgpt.motion import REGISTRY, parse_choreography
+from swarmgpt.motion.path import path_limits
+from swarmgpt.motion.timeline import flown_path
 from swarmgpt.music.types import Section, analysis_from_beats
 
 from choreo_backends import FirstChoiceBackend
@@ -139,7 +141,8 @@ def test_decision_options_only_offer_what_flies(trio):
     assert 0 not in angles  # no turn is no motion
     assert 90 in angles and 720 not in angles and max(angles) > 90
     for option in options:
-        limits = REGISTRY["rotate"].implied_limits(trio.positions, 4.0, option.params, trio)
+        # as the show flies it: evenly paced where that flies (the eased bell peaks 1.5x higher)
+        limits = path_limits(flown_path(REGISTRY["rotate"], trio.positions, 4.0, option.params, trio))
         assert limits.peak_speed.max() <= trio.limits.v_max
         # Each option carries what it does: a turn about z is all circling.
         assert option.measures.circling > 0.95 and option.measures.mean_speed > 0

@@ -11,6 +11,7 @@ from swarmgpt.motion import REGISTRY, implied_limits, parse_choreography, regist
 from swarmgpt.motion.formations import assign, circle_radius, closest_pair, ring_sizes, shape_layers, shape_sphere, shape_star, star_corners
 from swarmgpt.motion.motions import WAVE_FADE
 from swarmgpt.motion.path import ease
+from swarmgpt.motion.timeline import RAMP_SHARE
 from swarmgpt.music.types import analysis_from_beats
 
 BEAT = 0.5  # s
@@ -329,16 +330,18 @@ def test_subset_actions_leave_other_drones_and_carry_state(config, analysis):
     np.testing.assert_allclose(end[[1, 3]], raised[::-1], atol=1e-12)
 
 
-def test_implied_limits_match_the_minimum_jerk_peak(config, analysis):
+def test_implied_limits_match_the_even_pace_peak(config, analysis):
     choreography = parse_choreography({"actions": [act("move_z", 0, 8, dz_m=1.0), act("rotate", 8, 16, angle_deg=90)]},
                                       analysis, config)
     move, turn = implied_limits(choreography, analysis, config)
     duration = 8 * BEAT
-    np.testing.assert_allclose(move.peak_speed, 1.875 * 1.0 / duration, rtol=1e-6)
-    # Minimum-jerk peak acceleration: 10/√3 · distance / duration².
-    np.testing.assert_allclose(move.peak_acceleration, 10 / math.sqrt(3) / duration ** 2, rtol=1e-4)
+    # Flown at an even pace (motion/timeline.py): a steady 1/(1 - ramp) x the mean speed
+    # between smoothstep ramps, whose peak acceleration is 1.5 / (ramp (1 - ramp)) x distance / duration².
+    ramp = RAMP_SHARE
+    np.testing.assert_allclose(move.peak_speed, 1.0 / (1 - ramp) / duration, rtol=1e-6)
+    np.testing.assert_allclose(move.peak_acceleration, 1.5 / (ramp * (1 - ramp)) / duration ** 2, rtol=1e-4)
     radius = np.linalg.norm(config.positions[:, :2] - config.positions.mean(axis=0)[:2], axis=1)
-    np.testing.assert_allclose(turn.peak_speed, 1.875 * (math.pi / 2) * radius / duration, rtol=1e-5)
+    np.testing.assert_allclose(turn.peak_speed, (math.pi / 2) * radius / (1 - ramp) / duration, rtol=1e-5)
     assert move.v_max == config.limits.v_max and turn.drones.tolist() == list(range(10))
 
 

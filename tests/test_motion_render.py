@@ -167,3 +167,53 @@ def test_render_refuses_an_unvalidated_choreography_it_cannot_plan(analysis, con
     too_big = Choreography("primitives", (Action("form_circle", "all", 0, 8, {"height_m": 1.0, "radius_m": 5.0}),))
     with pytest.raises(ChoreographyError, match="action 0: the formation is 10.00 m across in x"):
         render(too_big, analysis, config)
+
+
+# -- the even pace ---------------------------------------------------------------------------
+def test_even_pace_keeps_the_path_and_flies_it_steadily(config):
+    from swarmgpt.motion.path import path_limits, straight_path
+    from swarmgpt.motion.timeline import RAMP_SHARE, evenly_paced
+
+    start, end = config.positions, config.positions + [2.0, 0.0, 0.5]
+    eased = straight_path(start, end, 8.0)
+    even = evenly_paced(eased)
+    t = np.linspace(0.0, 8.0, 801)
+    pos, vel, acc = even.derivatives(t)
+    np.testing.assert_array_equal(pos[:, 0], start)
+    np.testing.assert_allclose(pos[:, -1], end, atol=1e-12)
+    # the same points in the same order: every sample lies on the segment, progress rising
+    progress = (pos - start[:, None]) @ np.array([2.0, 0.0, 0.5]) / 4.25
+    np.testing.assert_allclose(pos, start[:, None] + progress[..., None] * np.array([2.0, 0.0, 0.5]), atol=1e-12)
+    assert np.all(np.diff(progress, axis=1) >= -1e-12)
+    speed = np.linalg.norm(vel, axis=-1)
+    mean = np.sqrt(4.25) / 8.0
+    assert speed[:, 0].max() < 1e-6 and speed[:, -1].max() < 1e-6  # at rest on the beats
+    middle = (t >= RAMP_SHARE * 8.0) & (t <= (1 - RAMP_SHARE) * 8.0)
+    np.testing.assert_allclose(speed[:, middle], mean / (1 - RAMP_SHARE), rtol=1e-6)  # steady, not a bell
+    assert path_limits(eased).peak_speed.max() == pytest.approx(1.875 * mean, rel=1e-6)
+    assert np.abs(np.diff(acc, axis=1)).max() < 0.01  # the acceleration is continuous
+
+
+def test_the_flown_path_is_even_unless_a_rate_or_a_limit_says_otherwise(config):
+    from swarmgpt.motion.path import path_limits
+    from swarmgpt.motion.timeline import flown_path
+
+    def peak_over_mean(primitive, duration, **params):
+        path = flown_path(REGISTRY[primitive], config.positions, duration, params, config)
+        t = np.linspace(0.0, duration, 2001)
+        speed = np.linalg.norm(path.derivatives(t)[1], axis=-1)
+        moving = speed.max(axis=1) > 1e-6
+        return float(np.median(speed.max(axis=1)[moving] / speed.mean(axis=1)[moving]))
+
+    assert peak_over_mean("rotate", 8.0, angle_deg=90) == pytest.approx(1.25, rel=1e-3)
+    # a wave states its speed in m/s: retimed it would not fly it, so it keeps its own time
+    wave = flown_path(REGISTRY["wave"], config.positions, 8.0, {"mu1": 2}, config)
+    plain = REGISTRY["wave"].plan(config.positions, 8.0, {"mu1": 2}, config)
+    t = np.linspace(0.0, 8.0, 81)
+    np.testing.assert_array_equal(wave.position(t), plain.position(t))
+    # a short climb: the even pace's ramps would accelerate beyond a_max, the eased path does not
+    a_max = config.limits.a_max
+    duration = float(np.sqrt(1.5 * 0.9 / (0.2 * 0.8) / (1.1 * a_max)))  # even pace: 1.1 a_max
+    assert peak_over_mean("move_z", duration, dz_m=0.9) == pytest.approx(1.875, rel=1e-3)
+    flown = flown_path(REGISTRY["move_z"], config.positions, duration, {"dz_m": 0.9}, config)
+    assert path_limits(flown).peak_acceleration.max() <= a_max

@@ -20,6 +20,8 @@ import numpy as np
 from swarmgpt.choreo.measures import Measures, measure
 from swarmgpt.config import SwarmConfig
 from swarmgpt.motion import PrimitiveFailure
+from swarmgpt.motion.path import path_limits
+from swarmgpt.motion.timeline import flown_path
 
 #: Evenly spaced candidates over a parameter's range, besides multiples of its example value.
 SPREAD = 7
@@ -147,7 +149,7 @@ def evaluate(primitive: Any, values: Mapping[str, Any], start: np.ndarray, durat
     grow with the swarm; the validator still checks the chosen option densely on all drones.
     """
     try:
-        path = primitive.plan(start, duration, values, config)
+        path = flown_path(primitive, start, duration, values, config)  # as the show flies it
     except PrimitiveFailure:
         return None
     # One evaluation and differences between samples (not the path's central differences,
@@ -175,7 +177,7 @@ def flies_exactly(primitive: Any, values: Mapping[str, Any], start: np.ndarray, 
                   config: SwarmConfig) -> bool:
     """The validator's check of one option: limits at 100 Hz on every drone, and the room."""
     try:
-        limits = primitive.implied_limits(start, duration, values, config)
+        limits = path_limits(flown_path(primitive, start, duration, values, config))
     except PrimitiveFailure:
         return False
     room = config.flight_arena

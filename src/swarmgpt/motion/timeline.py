@@ -8,14 +8,104 @@ times, and the validator samples them to measure what they ask of the drones.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
 from swarmgpt.config import SwarmConfig
-from swarmgpt.motion.path import Path, PrimitiveFailure
+from swarmgpt.motion.path import Path, PrimitiveFailure, ease, path_limits
 from swarmgpt.motion.registry import REGISTRY
 from swarmgpt.motion.types import Action, Waypoint
+
+
+#: Share of an action spent speeding up under the even pace (and as much slowing down).
+RAMP_SHARE = 0.2
+#: Bisection steps of the inverse time law: 2^-60 of its bracket, below float64 resolution.
+_INVERSE_STEPS = 60
+
+
+def even_progress(u: np.ndarray, ramp: float = RAMP_SHARE) -> np.ndarray:
+    """The even-pace time law P(u): progress 0 → 1 over u = t / duration in [0, 1], at a
+    constant rate 1 / (1 − ramp) except for a smoothstep speed-up over the first ``ramp`` and a
+    slow-down over the last. P' and P'' are 0 at both ends (the action starts and ends at rest,
+    its acceleration continuous); beyond [0, 1] the end polynomials continue.
+
+    Args:
+        u: any shape, dimensionless.
+
+    Returns:
+        P, same shape.
+    """
+    u = np.asarray(u, dtype=float)
+    rate = 1.0 / (1.0 - ramp)
+
+    def ramp_in(v: np.ndarray) -> np.ndarray:  # ∫ smoothstep: x³ − x⁴/2, scaled to the ramp
+        x = v / ramp
+        return rate * ramp * x ** 3 * (1.0 - 0.5 * x)
+
+    return np.where(u < ramp, ramp_in(u),
+                    np.where(u > 1.0 - ramp, 1.0 - ramp_in(1.0 - u), rate * (u - 0.5 * ramp)))
+
+
+def ease_inverse(s: np.ndarray) -> np.ndarray:
+    """The u with ease(u) = s (the minimum-jerk law of :func:`swarmgpt.motion.path.ease`, which
+    rises monotonically on the whole real line), by bisection on [−1, 2] (s in [−31, 32])."""
+    s = np.asarray(s, dtype=float)
+    lo, hi = np.full(s.shape, -1.0), np.full(s.shape, 2.0)
+    for _ in range(_INVERSE_STEPS):
+        mid = 0.5 * (lo + hi)
+        below = ease(mid, 1.0) < s
+        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+    # the action's ends exactly: its start and end are waypoints on the beats
+    return np.where(s == 0.0, 0.0, np.where(s == 1.0, 1.0, 0.5 * (lo + hi)))
+
+
+def evenly_paced(path: Path) -> Path:
+    """The same path flown at an even pace: a primitive's eased local time t is replaced by
+    the t' where its ease reaches :func:`even_progress` (t' = D·ease⁻¹(P(t / D))), so an eased
+    motion moves at a steady speed through the middle of its action instead of peaking in a
+    bell at 1.9x its mean. The drones visit the same points in the same order (the room and
+    every drone's distance travelled, hence its mean speed, are unchanged; the whole group is
+    retimed together), start and end at rest on the action's beats, and peak at about 1.25x
+    their mean speed: the speed over a part follows its music evenly, not only at its middle.
+
+    Args:
+        path: a primitive's path over [0, D].
+    """
+    duration = path.duration
+
+    def at(t: np.ndarray) -> np.ndarray:
+        return path.at(duration * ease_inverse(even_progress(np.asarray(t, dtype=float) / duration)))
+
+    return Path(duration, at)
+
+
+def keeps_its_own_time(primitive: Any) -> bool:
+    """Whether a primitive states a rate (a parameter per second: a wave's speed, a spin rate):
+    retimed, that rate would no longer be what the drones fly, so it keeps its own time law."""
+    return any(p.unit.endswith("/s") for p in primitive.params)
+
+
+def flown_path(primitive: Any, start: np.ndarray, duration: float, params: Mapping[str, Any],
+               config: SwarmConfig, drones: np.ndarray | None = None) -> Path:
+    """The path a primitive flies in a show: :func:`evenly_paced` where that keeps to the speed
+    and acceleration limits (the even pace peaks lower in speed, ~1.6x higher in acceleration)
+    and the primitive states no rate, else its own eased path (so every choreography that
+    validated before still does, with the same numbers).
+
+    Raises:
+        PrimitiveFailure: the primitive cannot be planned.
+    """
+    path = primitive.plan(start, duration, params, config, drones)
+    if keeps_its_own_time(primitive):
+        return path
+    even = evenly_paced(path)
+    limits = path_limits(even)
+    within = (limits.peak_speed.max(initial=0.0) <= config.limits.v_max
+              and limits.peak_acceleration.max(initial=0.0) <= config.limits.a_max)
+    return even if within else path
 
 
 def action_drones(action: Action, n_drones: int) -> np.ndarray:
@@ -45,7 +135,8 @@ class PlannedAction:
 
 def plan_actions(actions: list[tuple[int, Action]], beat_times: np.ndarray, config: SwarmConfig
                  ) -> tuple[list[PlannedAction], list[tuple[int, str]]]:
-    """Plan actions in time order, each from where its drones are when it starts.
+    """Plan actions in time order, each from where its drones are when it starts, each path as
+    :func:`flown_path` flies it.
 
     Args:
         actions: (index in the choreography, action) pairs whose fields are valid and which do
@@ -63,7 +154,7 @@ def plan_actions(actions: list[tuple[int, Action]], beat_times: np.ndarray, conf
         drones = action_drones(action, config.n_drones)
         t_start, t_end = float(beat_times[action.start_beat]), float(beat_times[action.end_beat])
         try:
-            path = REGISTRY[action.primitive].plan(state[drones], t_end - t_start, action.params, config, drones)
+            path = flown_path(REGISTRY[action.primitive], state[drones], t_end - t_start, action.params, config, drones)
         except PrimitiveFailure as exc:
             failures.append((index, str(exc)))
             continue
