@@ -20,7 +20,11 @@ both revisions):
   with the parts the words do not name unchanged; refinement time.
 * ``scale``: design time at 10 and 200 drones on the demo song.
 
-    nice -n 10 .venv/bin/python bench/choreo.py [--baseline 770bcc4] [--per-family 2] [--named 6]
+    nice -n 10 .venv/bin/python bench/choreo.py [--baseline 3d12026] [--per-family 3] [--named 6]
+        [--families faster,higher] [--parts music,refine]
+
+Design rows also say where the time goes: ``model_seconds`` (the model's answers), ``answers``
+(how many it gave: one per part unless corrected) and the rest (options, validation, rendering).
 
 The machine is shared: timings are side by side, never absolute.
 """
@@ -46,7 +50,7 @@ import swarmgpt  # noqa: E402
 from swarmgpt import choreo, music  # noqa: E402
 from swarmgpt.choreo import check  # noqa: E402
 from swarmgpt.choreo.brief import make_brief, read_request  # noqa: E402
-from swarmgpt.choreo.measures import measure_reference, primitives_in, rank_correlation, same_motion, sixths  # noqa: E402
+from swarmgpt.choreo.measures import measure_reference, primitives_in, rank_correlation, same_motion, sixth_edges, sixths  # noqa: E402
 from swarmgpt.choreo.parts import plan_parts  # noqa: E402
 from swarmgpt.music.energy import mean_dbfs  # noqa: E402
 
@@ -103,29 +107,49 @@ def spans_of(analysis) -> list[tuple[int, int]]:
     return [(p.start_beat, p.end_beat) for p in plan_parts(analysis)]
 
 
-def sixth_loudness(analysis) -> list[float]:
-    edges = np.linspace(0.0, analysis.duration, 7)
+def sixth_loudness(analysis, start: float, end: float) -> list[float]:
+    """Loudness of the beats in each of the six windows of :func:`sixths` over [start, end] s."""
+    edges = sixth_edges(start, end)
     out = []
-    for a, b in zip(edges[:-1], edges[1:]):
-        inside = (analysis.beat_times >= a) & (analysis.beat_times < b)
+    for k, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+        inside = (analysis.beat_times >= a) & ((analysis.beat_times < b) | (k == 5) & (analysis.beat_times <= b))
         out.append(mean_dbfs(analysis.beat_dbfs[inside]) if inside.any() else -80.0)
     return out
+
+
+def sixth_correlation(reference, analysis, start: float, end: float) -> tuple[list[float], list[float], float]:
+    """Mean speed and loudness of the six windows of [start, end] s, and their rank correlation."""
+    speeds = [m.mean_speed for m in sixths(reference, start, end)]
+    loud = sixth_loudness(analysis, start, end)
+    return speeds, loud, rank_correlation(speeds, loud)
+
+
+def timing(result, seconds: float) -> dict:
+    """Where a design's time went: the model's answers and everything else, s."""
+    model = float(sum(a.seconds for a in result.attempts))
+    return {"design_seconds": round(seconds, 1), "model_seconds": round(model, 1),
+            "other_seconds": round(seconds - model, 1), "answers": len(result.attempts)}
 
 
 def music_row(rev: Revision, name: str, path: Path, n: int = 10) -> dict:
     analysis, config = rev.analyse(path), rev.config(n)
     result, seconds = rev.design(analysis, config, NEUTRAL)
     reference = rev.render(result.choreography, analysis, config)
-    speeds = [m.mean_speed for m in sixths(reference, analysis.duration)]
-    loud = sixth_loudness(analysis)
+    # The sixths of the beats' span: a choreography cannot move before the first beat or after
+    # the last, and the loudness of a sixth is that of its beats. The song's own sixths (with
+    # the still intro and tail) are kept for comparison with earlier runs.
+    speeds, loud, correlation = sixth_correlation(reference, analysis, float(analysis.beat_times[0]),
+                                                  float(analysis.beat_times[-1]))
+    *_, whole_song = sixth_correlation(reference, analysis, 0.0, analysis.duration)
     spans = spans_of(analysis)
     part_speeds = [m.mean_speed for m in measure_reference(reference, analysis.beat_times, spans)]
     part_loud = [mean_dbfs(analysis.beat_dbfs[a:b + 1]) for a, b in spans]
-    return {"song": name, "tempo_bpm": round(analysis.tempo_bpm, 1), "design_seconds": round(seconds, 1),
+    return {"song": name, "tempo_bpm": round(analysis.tempo_bpm, 1), **timing(result, seconds),
             "mean_speed": round(float(np.linalg.norm(reference.vel, axis=-1)[:, reference.t >= 0].mean()), 3),
             "sixth_speeds": [round(v, 3) for v in speeds], "sixth_dbfs": [round(v, 1) for v in loud],
             "loudness_range_db": round(float(np.ptp(loud)), 1),
-            "speed_loudness_rank_correlation": round(rank_correlation(speeds, loud), 3),
+            "speed_loudness_rank_correlation": round(correlation, 3),
+            "speed_loudness_rank_correlation_whole_song": round(whole_song, 3),
             "part_speed_loudness_rank_correlation": round(rank_correlation(part_speeds, part_loud), 3),
             "primitives": [a.primitive for a in result.choreography.actions]}
 
@@ -139,7 +163,9 @@ def scoped_speeds(rev: Revision, path: Path, prompt: str) -> dict:
     labels = [p.label for p in plan_parts(analysis)]
     brief = make_brief(prompt, analysis, spans, labels, config.limits.v_max, refining=False)
     measures = measure_reference(reference, analysis.beat_times, spans)
-    out = {"design_seconds": round(seconds, 1), "scopes": {}}
+    report = getattr(result, "brief", None) or {}
+    out = {**timing(result, seconds), "scopes": {},
+           "targets": [{k: t.get(k) for k in ("ok", "name", "scope", "asked", "got")} for t in report.get("targets", [])]}
     for intent in brief.reading.intents:
         parts = choreo.brief.resolve_scope(intent.scope, analysis, spans, labels,
                                            np.array([mean_dbfs(analysis.beat_dbfs[a:b + 1]) for a, b in spans]))
@@ -206,7 +232,8 @@ def refinement_rows(rev: Revision, path: Path, phrases: dict[str, list[str]]) ->
             kept = all(same_motion(before_ref, after_ref, analysis.beat_times, spans[k]) for k in others)
             rows.append({"family": family, "request": text, "before": round(b, 3), "after": round(a, 3),
                          "moved": bool(moved), "others_unchanged": bool(kept), "ok": bool(moved and kept),
-                         "seconds": round(seconds, 1), "new_version": getattr(result, "changed", True)})
+                         "seconds": round(seconds, 1), "model_seconds": round(sum(x.seconds for x in result.attempts), 1),
+                         "answers": len(result.attempts), "new_version": getattr(result, "changed", True)})
     return rows
 
 
@@ -231,8 +258,10 @@ def family_summary(rows: list[dict]) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--baseline", default="770bcc4", help="git revision to run side by side ('' for none)")
-    parser.add_argument("--per-family", type=int, default=2, help="held-out phrases per refinement family")
+    parser.add_argument("--baseline", default="3d12026", help="git revision to run side by side ('' for none)")
+    parser.add_argument("--per-family", type=int, default=3, help="held-out phrases per refinement family")
+    parser.add_argument("--families", type=lambda t: [f for f in t.split(",") if f], default=list(FAMILIES),
+                        help=f"refinement families to run, comma-separated (default all: {','.join(FAMILIES)})")
     parser.add_argument("--named", type=int, default=6, help="held-out named-motion phrases")
     parser.add_argument("--refine-song", default="dance_128")
     parser.add_argument("--named-song", default="sections_126")
@@ -241,6 +270,9 @@ def main() -> None:
     parser.add_argument("--parts", default="music,calm_explosive,demo,named,refine,scale",
                         help="which rows to run")
     args = parser.parse_args()
+    unknown = sorted(set(args.families) - set(FAMILIES))
+    if unknown:
+        parser.error(f"unknown families {', '.join(unknown)}; known: {', '.join(FAMILIES)}")
     wanted = set(args.parts.split(","))
     revisions = [Revision(swarmgpt, "today")]
     if args.baseline:
@@ -273,7 +305,7 @@ def main() -> None:
             row["named_share"] = round(float(np.mean([r["ok"] for r in row["named"]])), 3)
             print(json.dumps({rev.name: {"named": row["named"], "named_share": row["named_share"]}}), flush=True)
         if "refine" in wanted:
-            phrases = {f: held_out(f, args.per_family) for f in FAMILIES}
+            phrases = {f: held_out(f, args.per_family) for f in args.families}
             row["refine"] = refinement_rows(rev, paths[args.refine_song], phrases)
             row["refine_summary"] = family_summary(row["refine"])
             print(json.dumps({rev.name: {"refine_summary": row["refine_summary"]}}), flush=True)

@@ -109,9 +109,15 @@ def primitives_in(choreography: Any, start_beat: int, end_beat: int) -> list[str
             if a.start_beat < end_beat and a.end_beat > start_beat]
 
 
-def sixths(reference: Any, duration: float) -> list[Measures]:
-    """The measures of the song's six equal time windows (what Fig. 3 of the paper plots)."""
-    edges = np.linspace(0.0, duration, 7)
+def sixth_edges(start: float, end: float) -> np.ndarray:
+    """The edges of six equal time windows of [start, end] s, shape (7,)."""
+    return np.linspace(start, end, 7)
+
+
+def sixths(reference: Any, start: float, end: float) -> list[Measures]:
+    """The measures of six equal time windows of [start, end] s (what Fig. 3 of the paper
+    plots: over the song, or over its beats, where a choreography can move)."""
+    edges = sixth_edges(start, end)
     return [measure(reference.pos[:, k], reference.vel[:, k])
             for k in (window(reference.t, a, b) for a, b in zip(edges[:-1], edges[1:]))]
 
