@@ -67,8 +67,9 @@ _CHANGE_LEXICON: list[tuple[str, str, int, str]] = [
      r"more slowly|less hurried|less rushed|less frantic|less hectic|ease off|ease up|take it easy|"
      r"decelerate|more relaxed|more leisurely|more gently|gentler|less energetic|less energy|mellower|"
      r"tone (?:it )?down|dial (?:it )?back|chill out|more chill|less fast|not so fast|unhurried|"
-     r"lazier", "speed", -1, "cmp"),
-    (r"rushed|hurried|frantic|hectic|manic|breakneck|too much going on|nervous|jittery",
+     r"lazier|relax", "speed", -1, "cmp"),
+    (r"rushed|rushing|hurried|frantic|hectic|manic|breakneck|too much going on|nervous|jittery|"
+     r"zoom(?:s|ing)? (?:around|about)|whizz(?:es|ing)? (?:around|about)",
      "speed", 1, "gripe"),
     (r"sluggish|lethargic|plodding|snail'?s pace|glacial|lifeless|drags(?: on)?|dragging|crawls?|"
      r"crawling|sedate|sleepy|static|dull|nothing happens|not much happens|half asleep|slow motion",
@@ -93,7 +94,8 @@ _CHANGE_LEXICON: list[tuple[str, str, int, str]] = [
     (r"(?:scrap(?:e|es|ing)|skim(?:s|ming)?|hug(?:s|ging)?|drag(?:s|ging)?|brush(?:es|ing)?|"
      r"graz(?:e|es|ing)|touch(?:es|ing)?|bump(?:s|ing)?) (?:along |into )?the "
      r"(?:floor|ground)|crawling on the (?:floor|ground)|earthbound|grounded|at ankle height|"
-     r"knee height|barely off the (?:floor|ground)", "height", -1, "gripe"),
+     r"knee height|barely off the (?:floor|ground)|sits? on the (?:floor|ground)|sitting on the (?:floor|ground)",
+     "height", -1, "gripe"),
     (r"high up|high|tall|near the ceiling|close to the ceiling|at the ceiling|up at the ceiling",
      "height", 1, "state"),
     (r"low|near the (?:floor|ground)|close to the (?:floor|ground)|(?:on|at) the (?:floor|ground)|"
@@ -162,7 +164,7 @@ _CHANGE_LEXICON: list[tuple[str, str, int, str]] = [
     (r"over the top|too much movement|overblown|overdone|exaggerated", "amplitude", 1, "gripe"),
     (r"timid|barely mov(?:e|es|ing)|hard to see|hardly mov(?:e|es|ing)|underwhelming|meek|puny|"
      r"too little movement|not much movement|can barely see|invisible|not visible", "amplitude", -1, "gripe"),
-    (r"big|huge|enormous|giant|massive|sweeping|dramatic", "amplitude", 1, "state"),
+    (r"big|large|huge|enormous|giant|massive|sweeping|dramatic|extreme", "amplitude", 1, "state"),
     (r"small|tiny|subtle|minimal", "amplitude", -1, "state"),
 ]
 
@@ -191,11 +193,12 @@ _MOTION_LEXICON: list[tuple[str, tuple[str, ...]]] = [
     (r"zig ?zags?|zig ?zagging|swings?|swinging|sway(?:s|ing)?", ("zig_zag",)),
     (r"turns?|turning|spins?|spinning|rotat(?:e|es|ing|ion|ions)|twirls?|twirling|pirouettes?|"
      r"revolv(?:e|es|ing)", ("rotate",)),
-    (r"(?:a|one|the|into|big|wide|large|small|tight|single|round) (?:\w+ )?(?:circle|ring)(?: formation)?|"
+    # \s+: a size word before the shape ("a big circle") is read as a change and blanked out
+    (r"(?:a|one|the|into|big|wide|large|small|tight|single|round)\s+(?:\w+\s+)?(?:circle|ring)(?: formation)?|"
      r"circle formation|ring formation|circular formation|form a circle|in a ring", ("form_circle",)),
     (r"stars?(?: shape| formation)?", ("form_star",)),
     (r"cones?|pyramids?|funnel shape", ("form_cone",)),
-    (r"(?:a|one|the|into|single|straight|in) (?:\w+ )?(?:line|row)(?: formation)?|line formation|"
+    (r"(?:a|one|the|into|single|straight|in)\s+(?:\w+\s+)?(?:line|row)(?: formation)?|line formation|"
      r"row formation|lined up|line up", ("form_line",)),
     (r"grids?|checkerboard|matrix|square formation", ("form_grid",)),
     (r"layers?|layered|stacked|stacks?|tiers?|levels of drones", ("form_layers",)),

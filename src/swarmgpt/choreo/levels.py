@@ -21,7 +21,7 @@ from swarmgpt.choreo.measures import Measures, measure
 from swarmgpt.config import SwarmConfig
 from swarmgpt.motion import PrimitiveFailure
 from swarmgpt.motion.path import path_limits
-from swarmgpt.motion.timeline import flown_path
+from swarmgpt.motion.timeline import flown_path, paced
 
 #: Evenly spaced candidates over a parameter's range, besides multiples of its example value.
 SPREAD = 7
@@ -149,7 +149,8 @@ def evaluate(primitive: Any, values: Mapping[str, Any], start: np.ndarray, durat
     grow with the swarm; the validator still checks the chosen option densely on all drones.
     """
     try:
-        path = flown_path(primitive, start, duration, values, config)  # as the show flies it
+        # as the show flies it where it keeps the limits (the exact check is flies_exactly's)
+        path = paced(primitive, primitive.plan(start, duration, values, config))
     except PrimitiveFailure:
         return None
     # One evaluation and differences between samples (not the path's central differences,

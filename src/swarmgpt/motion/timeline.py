@@ -88,6 +88,12 @@ def keeps_its_own_time(primitive: Any) -> bool:
     return any(p.unit.endswith("/s") for p in primitive.params)
 
 
+def paced(primitive: Any, path: Path) -> Path:
+    """A primitive's planned path :func:`evenly_paced`, unless it :func:`keeps_its_own_time`
+    (then the path itself); the limits are not checked (see :func:`flown_path`)."""
+    return path if keeps_its_own_time(primitive) else evenly_paced(path)
+
+
 def flown_path(primitive: Any, start: np.ndarray, duration: float, params: Mapping[str, Any],
                config: SwarmConfig, drones: np.ndarray | None = None) -> Path:
     """The path a primitive flies in a show: :func:`evenly_paced` where that keeps to the speed
@@ -99,9 +105,9 @@ def flown_path(primitive: Any, start: np.ndarray, duration: float, params: Mappi
         PrimitiveFailure: the primitive cannot be planned.
     """
     path = primitive.plan(start, duration, params, config, drones)
-    if keeps_its_own_time(primitive):
+    even = paced(primitive, path)
+    if even is path:
         return path
-    even = evenly_paced(path)
     limits = path_limits(even)
     within = (limits.peak_speed.max(initial=0.0) <= config.limits.v_max
               and limits.peak_acceleration.max(initial=0.0) <= config.limits.a_max)
