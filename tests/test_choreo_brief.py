@@ -58,6 +58,12 @@ def test_negations_complaints_and_scopes():
     reading = read_request("A calm, slow opening. In the middle part, fast spirals.")
     assert holds(reading, "energy", scope="opening", level=0.15)
     assert holds(reading, "want", primitive="spiral", scope="middle")
+    # a size word before a shape is a change and the shape is still wanted
+    for text in ("end with a wide circle", "a big circle at the end"):
+        assert holds(read_request(text), "want", primitive="form_circle", scope="ending"), text
+    assert holds(read_request("it sits on the floor, lift it"), "change", "height", 1)
+    assert holds(read_request("the drones are rushing, relax"), "change", "speed", -1)
+    assert holds(read_request("the moves are too large"), "change", "amplitude", -1)
     after = [i for i in read_request("faster after 0:30").intents if i.kind == "change"][0]
     assert after.scope.kind == "after" and after.scope.seconds == (30.0,)
 
