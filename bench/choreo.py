@@ -230,6 +230,8 @@ def refinement_rows(rev: Revision, path: Path, phrases: dict[str, list[str]]) ->
                 moved = check.change_met(measure, direction, b, a)
             others = [k for k in range(len(spans)) if k not in parts]
             kept = all(same_motion(before_ref, after_ref, analysis.beat_times, spans[k]) for k in others)
+            print(f"{rev.name} {family}: {text!r} {b:.3f} -> {a:.3f} moved={bool(moved)} kept={bool(kept)} "
+                  f"{seconds:.1f} s", file=sys.stderr, flush=True)  # progress of a long run
             rows.append({"family": family, "request": text, "before": round(b, 3), "after": round(a, 3),
                          "moved": bool(moved), "others_unchanged": bool(kept), "ok": bool(moved and kept),
                          "seconds": round(seconds, 1), "model_seconds": round(sum(x.seconds for x in result.attempts), 1),
