@@ -22,8 +22,12 @@ from swarmgpt.motion.types import Action, Waypoint
 
 #: Share of an action spent speeding up under the even pace (and as much slowing down).
 RAMP_SHARE = 0.2
-#: Bisection steps of the inverse time law: 2^-60 of its bracket, below float64 resolution.
-_INVERSE_STEPS = 60
+#: The inverse time law: a table of ease over [-1, 2] for the first guess, then Newton steps.
+_INVERSE_GRID = np.linspace(-1.0, 2.0, 3001)
+_INVERSE_STEPS = 5
+#: Within this of 0 or 1, ease(u) is 10u³ (or 1 - 10(1 - u)³) to first order: the first guess
+#: is its cube root (the table's linear guess is far off where ease is flat).
+_CUBIC_ENDS = 1e-3
 
 
 def even_progress(u: np.ndarray, ramp: float = RAMP_SHARE) -> np.ndarray:
@@ -50,16 +54,22 @@ def even_progress(u: np.ndarray, ramp: float = RAMP_SHARE) -> np.ndarray:
 
 
 def ease_inverse(s: np.ndarray) -> np.ndarray:
-    """The u with ease(u) = s (the minimum-jerk law of :func:`swarmgpt.motion.path.ease`, which
-    rises monotonically on the whole real line), by bisection on [−1, 2] (s in [−31, 32])."""
+    """The u with ease(u) = s, for the minimum-jerk law of :func:`swarmgpt.motion.path.ease`
+    (which rises monotonically on the whole real line): a guess from a table, the cube root
+    near the flat ends, then Newton steps; ease(u) is within ~1e-12 of s. The ends are exact.
+
+    Args:
+        s: any shape, in [-31, 32] (ease of [-1, 2]).
+    """
     s = np.asarray(s, dtype=float)
-    lo, hi = np.full(s.shape, -1.0), np.full(s.shape, 2.0)
+    u = np.interp(s, ease(_INVERSE_GRID, 1.0), _INVERSE_GRID)
+    u = np.where(np.abs(s) < _CUBIC_ENDS, np.cbrt(s / 10.0),
+                 np.where(np.abs(1.0 - s) < _CUBIC_ENDS, 1.0 - np.cbrt((1.0 - s) / 10.0), u))
     for _ in range(_INVERSE_STEPS):
-        mid = 0.5 * (lo + hi)
-        below = ease(mid, 1.0) < s
-        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+        slope = 30.0 * u * u * (1.0 - u) ** 2
+        u = u - np.where(slope > 0.0, (ease(u, 1.0) - s) / np.where(slope > 0.0, slope, 1.0), 0.0)
     # the action's ends exactly: its start and end are waypoints on the beats
-    return np.where(s == 0.0, 0.0, np.where(s == 1.0, 1.0, 0.5 * (lo + hi)))
+    return np.where(s == 0.0, 0.0, np.where(s == 1.0, 1.0, u))
 
 
 def evenly_paced(path: Path) -> Path:
