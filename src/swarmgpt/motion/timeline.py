@@ -15,13 +15,16 @@ import numpy as np
 from scipy.interpolate import PchipInterpolator
 
 from swarmgpt.config import SwarmConfig
-from swarmgpt.motion.path import Path, PrimitiveFailure, ease, path_limits
+from swarmgpt.motion.path import Path, PrimitiveFailure, ease
 from swarmgpt.motion.registry import REGISTRY
 from swarmgpt.motion.types import Action, Waypoint
 
 
 #: Share of an action spent speeding up under the even pace (and as much slowing down).
 RAMP_SHARE = 0.2
+#: The even pace is flown where a check at this rate (Hz, at least this many samples) finds
+#: its peak speed and acceleration this share below the limits.
+PACE_CHECK_RATE, PACE_CHECK_SAMPLES, PACE_CHECK_MARGIN = 25.0, 65, 0.03
 #: The inverse time law: a table of ease over [-1, 2] for the first guess, then Newton steps.
 _INVERSE_GRID = np.linspace(-1.0, 2.0, 3001)
 _INVERSE_STEPS = 5
@@ -107,9 +110,10 @@ def paced(primitive: Any, path: Path) -> Path:
 def flown_path(primitive: Any, start: np.ndarray, duration: float, params: Mapping[str, Any],
                config: SwarmConfig, drones: np.ndarray | None = None) -> Path:
     """The path a primitive flies in a show: :func:`evenly_paced` where that keeps to the speed
-    and acceleration limits (the even pace peaks lower in speed, ~1.6x higher in acceleration)
-    and the primitive states no rate, else its own eased path (so every choreography that
-    validated before still does, with the same numbers).
+    and acceleration limits with :data:`PACE_CHECK_MARGIN` to spare (the even pace peaks lower
+    in speed, ~1.6x higher in acceleration) and the primitive states no rate, else its own
+    eased path (so every choreography that validated before still does, with the same
+    numbers).
 
     Raises:
         PrimitiveFailure: the primitive cannot be planned.
@@ -118,9 +122,14 @@ def flown_path(primitive: Any, start: np.ndarray, duration: float, params: Mappi
     even = paced(primitive, path)
     if even is path:
         return path
-    limits = path_limits(even)
-    within = (limits.peak_speed.max(initial=0.0) <= config.limits.v_max
-              and limits.peak_acceleration.max(initial=0.0) <= config.limits.a_max)
+    # A check at a quarter of the validator's rate with a margin to spare (the validator then
+    # checks the chosen path at its full rate): this runs for every action whenever a
+    # choreography is planned, and at 200 drones the full check doubled a design's time.
+    t = np.linspace(0.0, duration, max(PACE_CHECK_SAMPLES, int(np.ceil(duration * PACE_CHECK_RATE)) + 1))
+    _, vel, acc = even.derivatives(t)
+    share = 1.0 - PACE_CHECK_MARGIN
+    within = (np.sqrt(np.einsum("ntk,ntk->nt", vel, vel).max(initial=0.0)) <= share * config.limits.v_max
+              and np.sqrt(np.einsum("ntk,ntk->nt", acc, acc).max(initial=0.0)) <= share * config.limits.a_max)
     return even if within else path
 
 
