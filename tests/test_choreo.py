@@ -14,7 +14,7 @@ from llama_cpp.llama_grammar import LlamaGrammar
 from swarmgpt.choreo import (DesignFailed, DesignSession, LLMError, LocalBackend, OpenAIBackend,
                              ScriptedBackend, backend_from_spec, design, refine)
 from swarmgpt.choreo import feedback, prompt
-from swarmgpt.choreo.backends import Completion, extract_json_text
+from swarmgpt.choreo.backends import extract_json_text
 from swarmgpt.choreo.designer import DECISION_PART_BEATS, _Composer
 from swarmgpt.choreo.levels import decision_primitives, part_options
 from swarmgpt.choreo.parts import analysis_until, grid_step, plan_parts

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from swarmgpt.choreo import design, refine
-from swarmgpt.choreo.backends import Completion, ScriptedBackend
 from swarmgpt.choreo.brief import holds, make_brief, read_request, resolve_scope, ScopeSpec
 from swarmgpt.choreo.measures import measure, measure_reference, rank_correlation
 from swarmgpt.config import config_from_dict, load_config
@@ -181,3 +180,25 @@ def test_options_are_screened_on_a_fixed_number_of_drones():
     picked = screened(pos)
     assert picked.size <= SCREEN_DRONES and 17 in picked
     assert screened(pos[:10]).tolist() == list(range(10))
+
+
+def test_a_first_design_is_offered_only_options_near_its_target_speed():
+    from swarmgpt.choreo.brief import Goal, target_speed
+    from swarmgpt.choreo.check import TRACK, choose
+    from swarmgpt.choreo.levels import Option
+    from swarmgpt.choreo.measures import Measures
+
+    def option(name, speed):
+        return Option(name, {}, Measures(speed, 2 * speed, 1.0, 1.0, 0.5, 1.0, 1.0), np.zeros((2, 3)))
+
+    goal = Goal(energy=0.6)
+    target = target_speed(0.6, 1.73)
+    speeds = {"rotate": 1.0, "spiral": 1.1, "helix": 0.9, "wave": 1.35, "zig_zag": 0.75}  # x target
+    options = [option(name, factor * target) for name, factor in speeds.items()]
+    kinds = {name: "motion" for name in speeds}
+    offered, fits = choose(options, kinds, goal, None, 1.73, (), ())
+    assert fits and {o.primitive for o in offered} == {"rotate", "spiral", "helix"}  # within 1.15x
+    assert all(abs(np.log((o.measures.mean_speed + 0.02) / (target + 0.02))) <= np.log(TRACK) for o in offered)
+    # fewer than two primitives near the target: the two nearest, whatever their distance
+    offered, fits = choose(options[3:], kinds, goal, None, 1.73, (), ())
+    assert fits and [o.primitive for o in offered] == ["zig_zag", "wave"]
