@@ -9,13 +9,14 @@ import numpy as np
 import pytest
 
 from swarmgpt.choreo import design, refine
-from swarmgpt.choreo.backends import Completion, ScriptedBackend
 from swarmgpt.choreo.brief import holds, make_brief, read_request, resolve_scope, ScopeSpec
 from swarmgpt.choreo.measures import measure, measure_reference, rank_correlation
 from swarmgpt.config import config_from_dict, load_config
 from swarmgpt.motion import REGISTRY, render
 from swarmgpt.music.energy import span_energy
 from swarmgpt.music.types import Section, analysis_from_beats
+
+from choreo_backends import FirstChoiceBackend
 
 PARAPHRASES = json.loads((Path(__file__).parent / "data" / "paraphrases.json").read_text())
 
@@ -56,6 +57,12 @@ def test_negations_complaints_and_scopes():
     reading = read_request("A calm, slow opening. In the middle part, fast spirals.")
     assert holds(reading, "energy", scope="opening", level=0.15)
     assert holds(reading, "want", primitive="spiral", scope="middle")
+    # a size word before a shape is a change and the shape is still wanted
+    for text in ("end with a wide circle", "a big circle at the end"):
+        assert holds(read_request(text), "want", primitive="form_circle", scope="ending"), text
+    assert holds(read_request("it sits on the floor, lift it"), "change", "height", 1)
+    assert holds(read_request("the drones are rushing, relax"), "change", "speed", -1)
+    assert holds(read_request("the moves are too large"), "change", "amplitude", -1)
     after = [i for i in read_request("faster after 0:30").intents if i.kind == "change"][0]
     assert after.scope.kind == "after" and after.scope.seconds == (30.0,)
 
@@ -120,19 +127,6 @@ def test_music_energy_follows_loudness_and_tempo():
     assert fast.mean() > slow.mean() + 0.3
 
 
-class FirstChoiceBackend(ScriptedBackend):
-    """Not a language model: answers a decision schema with its first listed option."""
-
-    def __init__(self):
-        super().__init__([], model="first-choice")
-
-    def complete(self, messages, schema=None, *, max_tokens=0, seed=0):
-        self.requests.append([dict(m) for m in messages])
-        branch = schema["anyOf"][0]["properties"]
-        return Completion(json.dumps({"primitive": branch["primitive"]["const"],
-                                      "params": branch["params"]["enum"][0]}), self.model_name, 0.0)
-
-
 @pytest.fixture(scope="module")
 def four():
     return config_from_dict({"swarm": {"positions": [[0, 0, 1], [1, 0, 1], [0, 1, 1], [1, 1, 1]]}})
@@ -186,3 +180,25 @@ def test_options_are_screened_on_a_fixed_number_of_drones():
     picked = screened(pos)
     assert picked.size <= SCREEN_DRONES and 17 in picked
     assert screened(pos[:10]).tolist() == list(range(10))
+
+
+def test_a_first_design_is_offered_only_options_near_its_target_speed():
+    from swarmgpt.choreo.brief import Goal, target_speed
+    from swarmgpt.choreo.check import TRACK, choose
+    from swarmgpt.choreo.levels import Option
+    from swarmgpt.choreo.measures import Measures
+
+    def option(name, speed):
+        return Option(name, {}, Measures(speed, 2 * speed, 1.0, 1.0, 0.5, 1.0, 1.0), np.zeros((2, 3)))
+
+    goal = Goal(energy=0.6)
+    target = target_speed(0.6, 1.73)
+    speeds = {"rotate": 1.0, "spiral": 1.1, "helix": 0.9, "wave": 1.35, "zig_zag": 0.75}  # x target
+    options = [option(name, factor * target) for name, factor in speeds.items()]
+    kinds = {name: "motion" for name in speeds}
+    offered, fits = choose(options, kinds, goal, None, 1.73, (), ())
+    assert fits and {o.primitive for o in offered} == {"rotate", "spiral", "helix"}  # within 1.15x
+    assert all(abs(np.log((o.measures.mean_speed + 0.02) / (target + 0.02))) <= np.log(TRACK) for o in offered)
+    # fewer than two primitives near the target: the two nearest, whatever their distance
+    offered, fits = choose(options[3:], kinds, goal, None, 1.73, (), ())
+    assert fits and [o.primitive for o in offered] == ["zig_zag", "wave"]
