@@ -20,7 +20,7 @@ import numpy as np
 
 from swarmgpt.config import SwarmConfig
 from swarmgpt.motion import formations, motions
-from swarmgpt.motion.path import ImpliedLimits, Path, path_limits
+from swarmgpt.motion.path import Path
 
 ParamKind = Literal["float", "int", "enum", "bool", "points"]
 PrimitiveKind = Literal["formation", "motion", "hold"]
@@ -151,11 +151,6 @@ class Primitive:
         """The path of the drones starting at ``start`` (shape (n, 3), m) over ``duration`` s."""
         drones = np.arange(start.shape[0]) if drones is None else np.asarray(drones)
         return self.planner(np.asarray(start, dtype=float), float(duration), self.resolve(params), config, drones)
-
-    def implied_limits(self, start: np.ndarray, duration: float, params: Mapping[str, Any],
-                       config: SwarmConfig, drones: np.ndarray | None = None) -> ImpliedLimits:
-        """Peak speed, peak acceleration and extent per drone that these parameters imply."""
-        return path_limits(self.plan(start, duration, params, config, drones))
 
 
 def _float(name, unit, lo, hi, default, meaning) -> Param:
