@@ -22,7 +22,7 @@ import numpy as np
 from scipy.optimize import brentq, linear_sum_assignment
 
 from swarmgpt.config import SwarmConfig
-from swarmgpt.motion.clearance import BEAT_CLEARANCE
+from swarmgpt.motion.clearance import leaves_room
 from swarmgpt.motion.path import Path, PrimitiveFailure, straight_path
 
 #: Gaps this much smaller than the envelope are rounding, not a violation.
@@ -289,7 +289,7 @@ def _sized_to_fit(shape: Callable[..., np.ndarray], n: int, params, start: np.nd
         # Sizes grow about linearly with the spacing (a star's tips and a cone's layers do not).
         sized = dataclasses.replace(sized, spacing=sized.spacing * float(np.min(room / np.maximum(extent, TOLERANCE))) * (1 - 1e-6))
     points = shape(n, params, sized)
-    if n > 1 and closest_pair(points, config.theta)[2] < BEAT_CLEARANCE:
+    if not leaves_room(points, config.theta):
         # Too big at the spacing asked, too tight when drawn smaller: say the first.
         return _fit_to_arena(shape(n, params, config), start, config)
     return _fit_to_arena(points, start, config)

@@ -194,10 +194,14 @@ def plan_violation(data: HorizonData, problem: DroneProblem, settings: SolverSet
 def knots_of_plan(data: HorizonData, problem: DroneProblem, zeta: jax.Array) -> jax.Array:
     """Predicted knot positions (3, K+1) of the plan ``zeta`` (3, 11), which must meet the
     problem's pinned values (as the shifted previous plan does)."""
-    offset = (jnp.einsum("akp,ap->ak", data.P_pin, problem.pin)
-              + jnp.einsum("akx,ax->ak", data.P_x0, problem.x0))
     eta = (zeta - jnp.einsum("zp,ap->az", data.pin_inverse, problem.pin)) @ data.null
-    return jnp.einsum("akn,an->ak", data.P_eta, eta) + offset
+    return jnp.einsum("akn,an->ak", data.P_eta, eta) + knot_offset(data, problem)
+
+
+def knot_offset(data: HorizonData, problem: DroneProblem) -> jax.Array:
+    """Knot positions (3, K+1) at η = 0: what the pinned values and the start state alone give."""
+    return (jnp.einsum("akp,ap->ak", data.P_pin, problem.pin)
+            + jnp.einsum("akx,ax->ak", data.P_x0, problem.x0))
 
 
 def _tolerances(settings: SolverSettings) -> jax.Array:
@@ -255,8 +259,7 @@ class SolveContext(NamedTuple):
 
 def prepare(data: HorizonData, problem: DroneProblem, settings: SolverSettings) -> SolveContext:
     """Everything one solve reuses across iterations (one 8 × 8 eigendecomposition per axis)."""
-    offset = (jnp.einsum("akp,ap->ak", data.P_pin, problem.pin)
-              + jnp.einsum("akx,ax->ak", data.P_x0, problem.x0))
+    offset = knot_offset(data, problem)
     # Softened waypoints are a fixed quadratic cost: they join the Hessian, not the penalties.
     G_wp = jnp.einsum("wk,akn->awn", problem.wp_rows, data.P_eta)
     soft = settings.w_soft_waypoint * problem.wp_soft.astype(float)
