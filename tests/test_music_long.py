@@ -54,9 +54,9 @@ def test_an_hour_in_bounded_memory(tmp_path):
     assert mir_eval.beat.f_measure(truth, np.array(hour["beats"])) >= 0.98
     assert mir_eval.beat.f_measure(short_truth, np.array(short["beats"])) >= 0.98
     assert hour["bpb"] == 4 and set(hour["chords"]) >= {"C:maj", "A:min", "F:maj", "G:maj"}
-    # measured alone: ~340 MB for 3 min, ~490 MB for 60 min (libraries and JIT code ~250 MB
-    # of that); a full-resolution STFT of the hour alone would be 1.3 GB. The absolute figure
-    # rises by ~450 MB when numba has to compile in the child (a cold or busy cache, as in a
-    # full parallel test run), so the bound that proves streaming is the growth from 3 to 60 min.
+    # Measured alone: ~340 MB for 3 min, ~490 MB for 60 min (libraries and JIT code ~250 MB of
+    # that); a full-resolution STFT of the hour alone would be 1.3 GB. The absolute figure is not
+    # a measure of streaming: it rose to 1.5 GB for both files alike in one full parallel run
+    # (numba compiling in the children), so the bound that proves streaming is the growth from
+    # 3 to 60 min, well under what the hour's STFT would add.
     assert hour["maxrss_mb"] - short["maxrss_mb"] < 350
-    assert hour["maxrss_mb"] < 1400
