@@ -202,3 +202,23 @@ def test_a_first_design_is_offered_only_options_near_its_target_speed():
     # fewer than two primitives near the target: the two nearest, whatever their distance
     offered, fits = choose(options[3:], kinds, goal, None, 1.73, (), ())
     assert fits and [o.primitive for o in offered] == ["zig_zag", "wave"]
+
+
+LATER = json.loads((Path(__file__).parent / "data" / "paraphrases_written_later.json").read_text())
+
+
+@pytest.mark.parametrize("name", sorted(LATER["sets"]))
+def test_paraphrases_written_later_read_as_their_intent(name):
+    items = [(family, text) for family, texts in LATER["sets"][name].items() for text in texts]
+    missed = [text for family, text in items if not hit(family, text)]
+    assert len(missed) <= 0.05 * len(items), missed
+
+
+@pytest.mark.parametrize("text, measure, direction", [
+    ("boost the altitude", "height", 1), ("halve the tempo", "speed", -1), ("curb the spacing", "spread", -1),
+    ("plenty of rotations", "circling", 1), ("enough with the repetition", "variety", 1),
+    ("the velocity is too much", "speed", -1), ("it lacks momentum", "speed", 1),
+    ("don't add more spins", "circling", -1), ("don't spin so much", "circling", -1),
+])
+def test_a_raising_or_lowering_word_composes_with_any_measure_noun(text, measure, direction):
+    assert holds(read_request(text), "change", measure, direction), read_request(text).intents

@@ -33,11 +33,81 @@ CHANGE_WORDS = {
 LEVELS = {"still": 0.0, "calm": 0.15, "moderate": 0.45, "lively": 0.75, "explosive": 1.0}
 
 # --- the lexicon ---------------------------------------------------------------------------
+# Composed readings first: a word that raises or lowers ("more", "double", "tone down", "not
+# enough", "tired of") followed by a noun that names a measure ("pace", "altitude", "room",
+# "rotations", "monotony"). Composing the two covers phrasings no list of whole phrases holds.
+#: Nouns per measure, with the direction they name ("monotony" is variety's opposite).
+_MEASURE_NOUNS: dict[str, list[tuple[str, int]]] = {
+    "speed": [(r"speed|pace|tempo|velocity|urgency|momentum|haste", 1)],
+    "height": [(r"height|altitude|elevation", 1)],
+    "spread": [(r"spacing|room|distances?(?: between (?:them|the drones|drones))?|gaps?|separation|"
+                r"space(?: between (?:them|the drones|drones))?|of the (?:stage|room|space|hall|arena|floor)", 1)],
+    "circling": [(r"circles|circling|spins|spinning|rotations?|rotating|twirls|twirling|swirls|swirling|"
+                  r"orbits|orbiting|loops|looping|revolutions|revolving|whirling|circular (?:motion|"
+                  r"movement|moves|paths)", 1)],
+    "variety": [(r"variety|variation|diversity|novelty|(?:kinds|types|sorts) of (?:moves|motions?|figures)|"
+                 r"different (?:moves|motions|figures)|changes|transitions|switches", 1),
+                (r"monotony|repetition|sameness|predictability", -1)],
+    "amplitude": [(r"amplitudes?|(?:size|range|scale) of (?:the )?(?:moves|motions?|movements?|gestures)|"
+                   r"range of motion", 1)],
+}
+_RAISE = (r"more|increase|raise|boost|crank up|pump up|bump up|ramp up|step up|turn up|up|add|double|push|"
+          r"bigger|larger|wider|longer|lacks?|lacking|needs? more|"
+          r"triple|extra|greater|heighten|maximi[sz]e|give(?: them| the drones| it)?|lots of|plenty of|"
+          r"not enough")
+_LOWER = (r"less|fewer|reduce|lower|decrease|cut(?: down on| back on)?|drop|slash|dial back|dial down|"
+          r"scale back|scale down|tone down|turn down|tame|halve|limit|minimi[sz]e|shrink|trim|curb|lose|"
+          r"remove|get rid of|too much|too many|enough with|no more|quit|tired of|sick of|fed up with|"
+          r"smaller|narrower|shorter|pull back on|back off(?: on)?|go easy on|ease off(?: on)?|hold back on|"
+          r"replace|swap out|not so many|"
+          r"had enough of|not so much|not as much")
+_FILLER = (r"(?: (?:the|some|a bit|a little|of|all|all the|a lot|much|way|any|bit|a|little|their|its|on|"
+           r"a few|few|several|a couple of|couple of))*")
+_BACK_OFF = r"(?:dial|turn|scale|bring|take|knock|wind|pull|ease|tone) (?:the |their )?"
+#: Who a verb can act on: "bring them down", "drop the drones down", "lift everything up".
+_OBJ = r"(?:them|it|everything|the drones|the show|the swarm|the formation|all of them|the whole thing|all)"
+_CIRCLE_VERBS = r"spin|twirl|loop|orbit|rotate|circle|revolve|swirl|whirl|turn|go round|go around"
+
+
+def _composed_readings() -> list[tuple[str, str, int, str]]:
+    out = []
+    for measure, nouns in _MEASURE_NOUNS.items():
+        for noun, polarity in nouns:
+            out.append((f"(?:{_RAISE}){_FILLER} (?:{noun})|{_BACK_OFF}(?:{noun}) up", measure, polarity, "cmp"))
+            out.append((f"(?:{_LOWER}){_FILLER} (?:{noun})|{_BACK_OFF}(?:{noun}) (?:back|down)|"
+                        f"(?:the )?(?:{noun}) (?:is|are|gets?|feels?|seems?) (?:too much|excessive|overdone)",
+                        measure, -polarity, "cmp"))
+    moves = r"(?: the| their| its)? (?:moves|motions?|movements?|gestures|swings|figures)"
+    out.append((f"(?:{_BACK_OFF})?(?:moves|motions?|movements?|gestures) down", "amplitude", -1, "cmp"))
+    out.append((f"(?:bring|drop|take|move|get|put|send|lower|ease|set) (?:{_OBJ} )?(?:down|lower)(?! to)|"
+                f"closer to the (?:\\w+ )?(?:floor|ground)", "height", -1, "cmp"))
+    out.append((f"(?:bring|take|move|get|put|send|lift|raise|fly) (?:{_OBJ} )?(?:up|higher)(?! to)|"
+                f"(?:further|farther|higher|more) (?:up )?above the (?:\\w+ )?(?:stage|floor|ground|audience|crowd|heads)",
+                "height", 1, "cmp"))
+    out.append((f"(?:formations?|shapes?|circles?|swarm|rings?) (?:is |are |looks? |seems? )?"
+                f"(?:too |so |a bit |rather |way too )(?:small|tiny|narrow)", "spread", 1, "cmp"))
+    out.append((f"(?:formations?|shapes?|circles?|swarm|rings?) (?:is |are |looks? |seems? )?"
+                f"(?:too |so |a bit |rather |way too )(?:big|large|wide|huge)", "spread", -1, "cmp"))
+    out.append((f"(?:closer|nearer) (?:to )?(?:each other|one another|together)|"
+                f"(?:pull|bring|draw|gather|keep|get) (?:{_OBJ} )?(?:together|closer|nearer)(?! to the)",
+                "spread", -1, "cmp"))
+    out.append((f"(?:amplify|enlarge|magnify|exaggerate|scale up|blow up|supersize){moves}|"
+                f"swing (?:wider|bigger|larger|further|more)", "amplitude", 1, "cmp"))
+    out.append((f"(?:tame|scale back|scale down|tone down|dial down|shrink|soften|rein in){moves}|"
+                f"swing (?:less|smaller|narrower)|more delicate|more refined", "amplitude", -1, "cmp"))
+    out.append((f"(?:{_CIRCLE_VERBS})(?: (?:them|it|the drones|around|round|about|in circles)){{0,2}} "
+                f"(?:more|a lot|lots)|(?:want|let|have|get|make) (?:them|the drones|it|the swarm) "
+                f"(?:to )?(?:{_CIRCLE_VERBS})", "circling", 1, "cmp"))
+    out.append((f"(?:{_CIRCLE_VERBS})(?: (?:them|it|the drones|around|round|about|in circles)){{0,2}} "
+                f"(?:less|fewer|too much|so much|too often|all the time)", "circling", -1, "cmp"))
+    return out
+
+
 # Each entry: phrase (regular expression over normalised words) -> (measure, polarity, type).
 # "cmp" words ask for a change in their own direction ("faster", "speed up"); "state" words
 # describe ("fast", "cramped"): after a complaint marker ("too", "so", "it is") they ask for the
 # opposite, with "not ... enough" for their own direction, and bare they ask for their own.
-_CHANGE_LEXICON: list[tuple[str, str, int, str]] = [
+_CHANGE_LEXICON: list[tuple[str, str, int, str]] = _composed_readings() + [
     # nouns with a quantifier first, so that "lower the speed" is about speed, not height
     (r"(?:more|increase(?: the)?|raise(?: the)?|higher|boost(?: the)?|crank up(?: the)?|up the|add) "
      r"(?:speed|pace|tempo|velocity)|(?:speed|pace|tempo) (?:it )?up", "speed", 1, "cmp"),
@@ -51,7 +121,7 @@ _CHANGE_LEXICON: list[tuple[str, str, int, str]] = [
      "spread", 1, "cmp"),
     (r"(?:less|reduce(?: the)?|decrease(?: the)?|smaller|narrower) (?:spacing|gaps?|space between|"
      r"distance between)", "spread", -1, "cmp"),
-    (r"(?:formation|circle|shape|swarm|ring) (?:bigger|larger|wider|broader)", "spread", 1, "cmp"),
+    (r"(?:formations?|circles?|shapes?|swarm|rings?) (?:\w+ )?(?:bigger|larger|wider|broader)", "spread", 1, "cmp"),
     (r"(?:formation|circle|shape|swarm|ring) (?:smaller|tighter|narrower)", "spread", -1, "cmp"),
     (r"(?:tone|dial) down the (?:moves|motions?|movements?|gestures)|gentler (?:moves|motions|gestures)",
      "amplitude", -1, "cmp"),
@@ -62,7 +132,8 @@ _CHANGE_LEXICON: list[tuple[str, str, int, str]] = [
     (r"speed (?:it |things |everything )?up|pick up the pace|step on it|hurry(?: up)?|accelerate|"
      r"up the tempo|up the pace|more quickly|more rapidly|at a quicker pace|with more pace|move quicker|"
      r"get a move on|liven (?:it |things )?up|livelier|more lively|more energetic|more energy|punchier|"
-     r"more urgent|less lazy|less sluggish", "speed", 1, "cmp"),
+     r"more urgent|less lazy|less sluggish|quicken|hasten", "speed", 1, "cmp"),
+    (r"more gradual(?:ly)?|gradual|glide|gliding", "speed", -1, "cmp"),
     (r"slower|slow (?:it |things |everything )?down|calm (?:it |things |everything )?down|calmer|"
      r"more slowly|less hurried|less rushed|less frantic|less hectic|ease off|ease up|take it easy|"
      r"decelerate|more relaxed|more leisurely|more gently|gentler|less energetic|less energy|mellower|"
@@ -72,16 +143,17 @@ _CHANGE_LEXICON: list[tuple[str, str, int, str]] = [
      r"zoom(?:s|ing)? (?:around|about)|whizz(?:es|ing)? (?:around|about)",
      "speed", 1, "gripe"),
     (r"sluggish|lethargic|plodding|snail'?s pace|glacial|lifeless|drags(?: on)?|dragging|crawls?|"
-     r"crawling|sedate|sleepy|static|dull|nothing happens|not much happens|half asleep|slow motion",
+     r"crawling|sedate|sleepy|static|dull|dawdl(?:e|es|ing)|drag(?:s|ging)? (?:their|its) feet|nothing happens|not much happens|half asleep|slow motion",
      "speed", -1, "gripe"),
     (r"fast|quick|rapid|speedy|swift|zippy|brisk|hyper", "speed", 1, "state"),
     (r"slow|slowly|lazy|leisurely", "speed", -1, "state"),
     # height
-    (r"higher|taller|loftier|raise (?:it|them|the drones|the show|everything|the formation)?(?: up)?|"
-     r"lift (?:it|them|the drones|the show|everything)?(?: up)?|elevate|go up|fly up|move up|come up|"
+    (r"higher|taller|loftier|raise(?: it| them| the drones| the show| everything| the formation)?(?: up)?|"
+     r"lift(?: it| them| the drones| the show| everything)?(?: up)?|elevate|go up|fly up|move up|come up|"
      r"climb|soar|up high|higher up|further up|farther up|more altitude|gain altitude|"
      r"further from the (?:floor|ground)|away from the (?:floor|ground)|off the (?:floor|ground)|"
-     r"toward(?:s)? the ceiling|up in the air|closer to the ceiling|up top|less low", "height", 1, "cmp"),
+     r"toward(?:s)? the ceiling|up in the air|closer to the ceiling|up top|less low|^up(?: up)*$",
+     "height", 1, "cmp"),
     (r"lower (?:it|them|the drones|the show|everything|the formation)|lower down|go down|fly down|"
      r"bring (?:them |it |the drones |everything )?down|"
      r"move down|come down|descend|sink|drop down|closer to the (?:floor|ground)|nearer the (?:floor|ground)|"
@@ -94,9 +166,9 @@ _CHANGE_LEXICON: list[tuple[str, str, int, str]] = [
     (r"(?:scrap(?:e|es|ing)|skim(?:s|ming)?|hug(?:s|ging)?|drag(?:s|ging)?|brush(?:es|ing)?|"
      r"graz(?:e|es|ing)|touch(?:es|ing)?|bump(?:s|ing)?) (?:along |into )?the "
      r"(?:floor|ground)|crawling on the (?:floor|ground)|earthbound|grounded|at ankle height|"
-     r"knee height|barely off the (?:floor|ground)|sits? on the (?:floor|ground)|sitting on the (?:floor|ground)",
+     r"(?:knee|ankle|shin|waist|foot) (?:height|level|high)|barely off the (?:floor|ground)|(?:see|watch) them over (?:\w+(?:'s)? ){0,2}heads|sits? on the (?:floor|ground)|sitting on the (?:floor|ground)",
      "height", -1, "gripe"),
-    (r"high up|high|tall|near the ceiling|close to the ceiling|at the ceiling|up at the ceiling",
+    (r"high up|way up|far up|up there|(?:up )?(?:by|near|at|in|among) the (?:lights|rig|rafters|lighting)|high|tall|near the ceiling|close to the ceiling|at the ceiling|up at the ceiling",
      "height", 1, "state"),
     (r"low|near the (?:floor|ground)|close to the (?:floor|ground)|(?:on|at) the (?:floor|ground)|"
      r"down on the (?:floor|ground)|ground level|floor level", "height", -1, "state"),
@@ -104,24 +176,26 @@ _CHANGE_LEXICON: list[tuple[str, str, int, str]] = [
     (r"wider|widen|broader|spread (?:them |it |the drones |the swarm |everything )?out|spread apart|"
      r"further apart|farther apart|more apart|more spaced(?: out)?|space (?:them |it |the drones )?out|"
      r"more space|more room|more distance|open (?:it |them )?up|expand|looser|loosen|fan out|"
-     r"use the whole (?:room|space|stage)|fill the (?:room|space|stage)|bigger formation|larger formation|"
+     r"broaden|stretch (?:it |them |the drones |the formation |the swarm )?out|enlarge the (?:formation|shape)s?|"
+     r"(?:wider|larger|bigger|broader) across|use the whole (?:room|space|stage)|fill the (?:room|space|stage)|bigger formation|larger formation|"
      r"bigger circle|larger circle|wider circle|less cramped|less crowded|less bunched|less tight",
      "spread", 1, "cmp"),
     (r"tighter|tighten|narrower|closer together|close together|closer to each other|nearer each other|"
      r"more compact|compact|squeeze|gather (?:together|closer|in)?|huddle|denser|condense|contract|"
      r"pull (?:them |it |the drones )?in|bring (?:them |the drones )?together|draw (?:them |the drones )?in|"
      r"smaller formation|smaller circle|tighter circle|less spread|less scattered|not so spread|"
-     r"not so far apart|less far apart|bunch up|cluster", "spread", -1, "cmp"),
+     r"not so far apart|less far apart|bunch up|cluster|bring (?:them|the drones|it) closer(?! to)",
+     "spread", -1, "cmp"),
     (r"scattered|sparse|too much space|all over the room|thin(?:ly)? spread|far from each other|"
-     r"lost in the room|disconnected|isolated", "spread", 1, "gripe"),
+     r"lost in the room|disconnected|isolated|(?:far|away) from (?:one another|each other)", "spread", 1, "gripe"),
     (r"cramped|crowded|bunched(?: up)?|clumped|squished|squashed|crammed|jammed|on top of each other|"
-     r"claustrophobic|no room|bumping into each other|packed (?:in|together)", "spread", -1, "gripe"),
+     r"claustrophobic|no room|squeezed|bumping into each other|packed (?:in|together)", "spread", -1, "gripe"),
     (r"wide|spread out|far apart|spaced out", "spread", 1, "state"),
     (r"tight|packed|narrow|huddled|clustered|close", "spread", -1, "state"),
     # circling
     (r"more (?:circles|circling|spinning|spins|rotation|rotations|rotating|turning|turns|twirls|twirling|"
      r"swirls|swirling|orbits|orbiting|loops|revolutions|whirling|pirouettes)|keep (?:it )?spinning|"
-     r"spin more|turn more|rotate more|circle more|round and round more|"
+     r"spin more|turn more|rotate more|circle more|round and round more|^(?:please )?go round and round|"
      r"add (?:some )?(?:spins|circles|rotation|turns|swirls)", "circling", 1, "cmp"),
     (r"(?:less|fewer|no|without|stop(?: the)?|reduce(?: the)?|cut(?: the| down on| back on)?|"
      r"not so much|drop the|lose the|ditch the|skip the|minimi[sz]e(?: the)?|avoid(?: the)?|"
@@ -130,7 +204,7 @@ _CHANGE_LEXICON: list[tuple[str, str, int, str]] = [
      r" (?:\w+ )?(?:circles|circling|spinning|spins|rotation|rotations|rotating|turning|turns|twirls|"
      r"twirling|swirls|swirling|orbits|orbiting|loops|looping|revolutions|whirling|going round|"
      r"going around|round and round)"
-     r"|straight(?:er)? lines?|straighter|more straight|in straight paths|straight paths|linear|"
+     r"|straight(?:er)? (?:lines?|moves|motions?|paths?|movements?)|straighter|more straight|in straight paths|straight paths|linear|"
      r"spin less|turn less|rotate less|circle less|don't spin|not spin|stop spinning|stop turning|"
      r"stop circling|stop rotating", "circling", -1, "cmp"),
     (r"dizzy|dizzying|spinny|go(?:es|ing)? round and round|round and round|going in circles|"
@@ -138,20 +212,21 @@ _CHANGE_LEXICON: list[tuple[str, str, int, str]] = [
     # variety
     (r"repetitive|monotonous|boring|samey|predictable|the same thing|same thing over and over|"
      r"over and over|again and again|same old|one trick|stale|tedious|same figure|nothing new|"
-     r"gets old|one note", "variety", -1, "gripe"),
+     r"gets old|one note|(?:all|look|looks) alike|too similar|all the same", "variety", -1, "gripe"),
     (r"chaotic|busy|messy|random|erratic|all over the place|jumpy|cluttered|confusing|incoherent|"
      r"restless|frenetic|scattershot|too much happening|too many different", "variety", 1, "gripe"),
     (r"more variety|more varied|more variation|more diverse|more different|vary (?:it|them|the moves)?|"
-     r"mix (?:it |things )?up|switch (?:it |things )?up|shake (?:it |things )?up|change it up|"
+     r"mix (?:it |things )?up|switch (?:it |things )?up|shake (?:it |things )?up|change (?:it |things )?up|"
      r"different moves|different motions|different figures|new moves|other moves|more moves|"
      r"less repetitive|less repetition|not so repetitive|less predictable|less monotonous|less samey|"
      r"surprise me|keep changing|more kinds of", "variety", 1, "cmp"),
-    (r"less variety|fewer different|more consistent|more uniform|simpler|more repetitive|repeat|"
-     r"stick to (?:one|the same|a single)|(?:use|keep|repeat) the same move|the same move throughout|"
+    (r"less variety|fewer different|more consistent|more uniform|simpler|more repetitive|repeat(?:ing|s)?|"
+     r"(?:stick|keep|stay) (?:to|with) (?:one|the same|a single|a couple|a few|two|three)|streamline|(?:use|keep|repeat) the same move|the same move throughout|"
      r"one move|keep it simple|fewer moves|the same move|"
      r"less chaotic|less busy|less random|less messy|less erratic|calmer choreography|more coherent|"
      r"less all over the place|not so chaotic|not so busy|fewer changes|less changing|"
-     r"single motif|one motif|recurring", "variety", -1, "cmp"),
+     r"single motif|one motif|recurring|consistent|simplify|simplified|less going on|not so much going on",
+     "variety", -1, "cmp"),
     # amplitude
     (r"bigger|larger|grander|bolder|more dramatic|more sweeping|more expansive|exaggerate|go big|"
      r"more pronounced|more visible|more obvious|more extreme|more movement|move more|larger moves|"
@@ -386,7 +461,8 @@ def _changes(segment: str, scope: ScopeSpec) -> tuple[list[Intent], str]:
                     direction = -polarity  # "not so fast", "never low"
             elif before[-1:] and before[-1] in ("too", "so", "overly"):
                 direction = -polarity  # "too spread out": a complaint
-            elif negated and not match.group(0).startswith(("less", "fewer", "no ", "not", "without",
+            elif negated and not match.group(0).endswith(("too much", "so much", "too often")) \
+                    and not match.group(0).startswith(("less", "fewer", "no ", "not", "without",
                                                              "stop", "reduce", "cut", "drop", "lose",
                                                              "ditch", "skip", "minim", "avoid", "get rid",
                                                              "enough", "too", "quit", "tone", "dial")):
@@ -458,7 +534,7 @@ def read_request(text: str) -> Reading:
                 or next((scopes[j] for j in range(k + 1, len(segments)) if scopes[j]), None) or ScopeSpec()
             rest = segment
             if scopes[k] is not None:
-                rest = rest.replace(scopes[k].words, " ")
+                rest = re.sub(r"\s+", " ", rest.replace(scopes[k].words, " "))
             intents += _limits(rest, scope)
             rest = _SPEED_NUMBER.sub(" ", _HEIGHT_NUMBER.sub(" ", _HEIGHT_AT.sub(" ", rest)))
             energy = _energy(rest, scope)
