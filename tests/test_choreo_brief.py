@@ -222,3 +222,13 @@ def test_paraphrases_written_later_read_as_their_intent(name):
 ])
 def test_a_raising_or_lowering_word_composes_with_any_measure_noun(text, measure, direction):
     assert holds(read_request(text), "change", measure, direction), read_request(text).intents
+
+
+def test_spinning_asked_or_refused_in_a_first_design_is_a_motion_of_that_part():
+    song = sectioned(120, [-26, -14, -20, -14])
+    spans, labels = [(0, 16), (16, 32), (32, 48), (48, 63)], ["A", "B", "C", "B"]
+    spin = make_brief("during the refrain, let them spin", song, spans, labels, 1.73, refining=False)
+    assert [bool(goal.want) for goal in spin.goals] == [False, True, False, True]
+    assert all("rotate" in goal.want[0] for goal in spin.goals if goal.want)
+    calm = make_brief("avoid spinning at the start", song, spans, labels, 1.73, refining=False)
+    assert [("rotate" in goal.avoid) for goal in calm.goals] == [True, False, False, False]

@@ -259,6 +259,8 @@ _ENERGY_LEXICON: list[tuple[str, float]] = [
      LEVELS["calm"]),
 ]
 
+#: What "spin", "turn" and "rotate" name (a first design has no circling share to change).
+CIRCLING_MOTIONS = ("rotate",)
 #: Named motions and formations -> the primitives that show them.
 _MOTION_LEXICON: list[tuple[str, tuple[str, ...]]] = [
     (r"spiral(?:s|ing|ling|led)?", ("spiral", "spiral_speed")),
@@ -267,7 +269,7 @@ _MOTION_LEXICON: list[tuple[str, tuple[str, ...]]] = [
     (r"waves?|waving|ripples?|rippling|undulat(?:e|es|ing|ion)|drum skin|mexican wave", ("wave",)),
     (r"zig ?zags?|zig ?zagging|swings?|swinging|sway(?:s|ing)?", ("zig_zag",)),
     (r"turns?|turning|spins?|spinning|rotat(?:e|es|ing|ion|ions)|twirls?|twirling|pirouettes?|"
-     r"revolv(?:e|es|ing)", ("rotate",)),
+     r"revolv(?:e|es|ing)|orbit(?:s|ing)?", CIRCLING_MOTIONS),
     # \s+: a size word before the shape ("a big circle") is read as a change and blanked out
     (r"(?:a|one|the|into|big|wide|large|small|tight|single|round)\s+(?:\w+\s+)?(?:circle|ring)(?: formation)?|"
      r"circle formation|ring formation|circular formation|form a circle|in a ring", ("form_circle",)),
@@ -285,7 +287,7 @@ _MOTION_LEXICON: list[tuple[str, tuple[str, ...]]] = [
 
 _NEGATORS = {"no", "not", "never", "without", "stop", "avoid", "skip", "less", "fewer", "drop",
              "lose", "ditch", "remove", "instead", "nothing", "none", "cut", "quit", "nor", "enough",
-             "neither", "minus", "forget", "lose", "stopping"}
+             "neither", "minus", "forget", "lose", "stopping", "omit", "exclude"}
 _COMPLAINT = {"too", "so", "overly", "way", "kinda", "is", "are", "was", "were", "looks", "look",
               "feels", "feel", "seems", "seem", "it's", "its", "they're", "getting", "awfully",
               "terribly", "such", "excessively", "ridiculously", "bit", "rather"}
@@ -476,7 +478,8 @@ def _motions(segment: str, scope: ScopeSpec) -> tuple[list[Intent], str]:
     found: list[Intent] = []
     avoid_after = re.search(r"\binstead of\b|\brather than\b|\bnot\b|\bno\b|\bwithout\b|\bavoid\b|"
                             r"\bstop\b|\bskip\b|\bdrop\b|\bremove\b|\bditch\b|\bless\b|\bfewer\b|\bnever\b|"
-                            r"\bget rid of\b|\bnone\b|\benough\b|\bquit\b|\bforget\b", segment)
+                            r"\bget rid of\b|\bnone\b|\benough\b|\bquit\b|\bforget\b|\bleave out\b|\bleave off\b|"
+                            r"\btake out\b|\bcut out\b|\bomit\b|\bexclude\b", segment)
     for pattern, primitives in _MOTION_LEXICON:
         for match in list(re.finditer(r"(?<![\w])(?:" + pattern + r")(?![\w])", segment)):
             before = _words_before(segment, match.start(), 4)
@@ -809,6 +812,15 @@ def make_brief(request: str, analysis: Any, spans: Sequence[tuple[int, int]], la
             for k in parts:
                 changes[k][intent.measure] = intent.direction
             add(Target(intent.measure, parts, intent, intent.words))
+        elif intent.kind == "change" and intent.measure == "circling":  # "let them spin" in a first design
+            for k in parts:
+                if intent.direction > 0 and CIRCLING_MOTIONS not in want[k]:
+                    want[k].append(CIRCLING_MOTIONS)
+                if intent.direction < 0:
+                    avoid[k].update(CIRCLING_MOTIONS)
+            add(Target("motion" if intent.direction > 0 else "avoid", parts,
+                       dataclasses.replace(intent, kind="want" if intent.direction > 0 else "avoid",
+                                           primitives=CIRCLING_MOTIONS), intent.words))
         elif intent.kind == "change" and intent.measure == "speed":  # "fast spirals" in a first design
             level = LEVELS["explosive"] if intent.direction > 0 else LEVELS["calm"]
             for k in parts:
