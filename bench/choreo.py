@@ -17,7 +17,8 @@ both revisions):
 * ``refine``: held-out paraphrases per intent family, each a refinement of one neutral design:
   share that moved the asked measure as far as asked (speed >= +15 %, height >= +0.2 m,
   circling <= 0.7x, spread >= +20 %, amplitude >= +20 %, variety +1 primitive, and opposites)
-  with the parts the words do not name unchanged; refinement time.
+  with the parts the words do not name unchanged, over the parts the brief reports on; the same
+  over the song's sections beside it (``success_on_sections``); refinement time.
 * ``scale``: design time at 10 and 200 drones on the demo song.
 
     nice -n 10 .venv/bin/python bench/choreo.py [--baseline 3d12026] [--per-family 3] [--named 6]
@@ -194,46 +195,69 @@ def named_row(rev: Revision, path: Path, item: list) -> dict:
             "parts": [list(spans[k]) for k in parts], "used": sorted(used), "ok": bool(group & used)}
 
 
-def refinement_rows(rev: Revision, path: Path, phrases: dict[str, list[str]]) -> list[dict]:
-    analysis, config = rev.analyse(path), rev.config(10)
-    base, _ = rev.design(analysis, config, NEUTRAL)
-    spans = spans_of(analysis)
-    labels = [p.label for p in plan_parts(analysis)]
+def designer_parts(rev: Revision, analysis) -> tuple:
+    """The parts the designer works in and its brief reports on (decisions: 16 beats at most)."""
+    beats = getattr(rev.pkg.choreo.designer, "DECISION_PART_BEATS", None)
+    return plan_parts(analysis, max_beats=beats) if beats else plan_parts(analysis)
+
+
+def change_judged(analysis, windows: tuple, before_ref, after_ref, base, result, text: str,
+                  measure: str, direction: int) -> dict:
+    """Whether a refinement moved the asked measure as far as asked over the parts its words
+    name, and left the other parts' motion as it was, measured on ``windows`` (parts)."""
+    spans, labels = [(p.start_beat, p.end_beat) for p in windows], [p.label for p in windows]
     loud = np.array([mean_dbfs(analysis.beat_dbfs[a:b + 1]) for a, b in spans])
     weights = np.array([analysis.beat_times[b] - analysis.beat_times[a] for a, b in spans])
+    intents = [i for i in read_request(text).intents if i.kind == "change" and i.measure == measure]
+    scope = intents[0].scope if intents else choreo.brief.ScopeSpec()
+    parts = list(choreo.brief.resolve_scope(scope, analysis, spans, labels, loud))
+    if measure == "variety":
+        b = len({p for k in parts for p in primitives_in(base.choreography, *spans[k])})
+        a = len({p for k in parts for p in primitives_in(result.choreography, *spans[k])})
+        moved = a >= b + 1 if direction > 0 else a <= max(b - 1, 1)
+    else:
+        name = choreo.brief.MEASURE_OF[measure]
+        before = measure_reference(before_ref, analysis.beat_times, spans)
+        after = measure_reference(after_ref, analysis.beat_times, spans)
+        w = weights[parts]
+        b = float(np.dot([before[k][name] for k in parts], w) / w.sum())
+        a = float(np.dot([after[k][name] for k in parts], w) / w.sum())
+        moved = check.change_met(measure, direction, b, a)
+    others = [k for k in range(len(spans)) if k not in parts]
+    kept = all(same_motion(before_ref, after_ref, analysis.beat_times, spans[k]) for k in others)
+    return {"before": round(b, 3), "after": round(a, 3), "moved": bool(moved), "others_unchanged": bool(kept)}
+
+
+def refinement_rows(rev: Revision, path: Path, phrases: dict[str, list[str]]) -> list[dict]:
+    """Each phrase refines one neutral design. A refinement counts (``ok``) when it moved the
+    asked measure over the parts the brief reports on (the designer's parts: the measure the
+    person is told, asked -> got); the same judged over the song's sections (long ones cut
+    at 32 beats, where two moves make one window) is kept beside it (``on_sections``)."""
+    analysis, config = rev.analyse(path), rev.config(10)
+    base, _ = rev.design(analysis, config, NEUTRAL)
     before_ref = rev.render(base.choreography, analysis, config)
-    before = measure_reference(before_ref, analysis.beat_times, spans)
+    windows = {"parts": designer_parts(rev, analysis), "sections": plan_parts(analysis)}
     rows = []
     for family, texts in phrases.items():
         measure, direction = FAMILIES[family]
         for text in texts:
             base.session.revert(0)
-            intents = [i for i in read_request(text).intents if i.kind == "change" and i.measure == measure]
-            scope = intents[0].scope if intents else choreo.brief.ScopeSpec()
-            parts = choreo.brief.resolve_scope(scope, analysis, spans, labels, loud)
             try:
                 result, seconds = rev.refine(base.session, text)
             except Exception as exc:  # a failed refinement counts as a miss, with its reason
                 rows.append({"family": family, "request": text, "ok": False, "failure": str(exc)[:200]})
                 continue
             after_ref = rev.render(result.choreography, analysis, config)
-            after = measure_reference(after_ref, analysis.beat_times, spans)
-            w = weights[list(parts)]
-            if measure == "variety":
-                b = len({p for k in parts for p in primitives_in(base.choreography, *spans[k])})
-                a = len({p for k in parts for p in primitives_in(result.choreography, *spans[k])})
-                moved = a >= b + 1 if direction > 0 else a <= max(b - 1, 1)
-            else:
-                name = choreo.brief.MEASURE_OF[measure]
-                b = float(np.dot([before[k][name] for k in parts], w) / w.sum())
-                a = float(np.dot([after[k][name] for k in parts], w) / w.sum())
-                moved = check.change_met(measure, direction, b, a)
-            others = [k for k in range(len(spans)) if k not in parts]
-            kept = all(same_motion(before_ref, after_ref, analysis.beat_times, spans[k]) for k in others)
-            print(f"{rev.name} {family}: {text!r} {b:.3f} -> {a:.3f} moved={bool(moved)} kept={bool(kept)} "
+            judged = {name: change_judged(analysis, parts, before_ref, after_ref, base, result, text,
+                                          measure, direction) for name, parts in windows.items()}
+            on_parts, on_sections = judged["parts"], judged["sections"]
+            ok = on_parts["moved"] and on_parts["others_unchanged"]
+            print(f"{rev.name} {family}: {text!r} {on_parts['before']:.3f} -> {on_parts['after']:.3f} "
+                  f"moved={on_parts['moved']} kept={on_parts['others_unchanged']} (sections: "
+                  f"{on_sections['before']:.3f} -> {on_sections['after']:.3f} moved={on_sections['moved']}) "
                   f"{seconds:.1f} s", file=sys.stderr, flush=True)  # progress of a long run
-            rows.append({"family": family, "request": text, "before": round(b, 3), "after": round(a, 3),
-                         "moved": bool(moved), "others_unchanged": bool(kept), "ok": bool(moved and kept),
+            rows.append({"family": family, "request": text, **on_parts, "ok": bool(ok),
+                         "on_sections": {**on_sections, "ok": bool(on_sections["moved"] and on_sections["others_unchanged"])},
                          "seconds": round(seconds, 1), "model_seconds": round(sum(x.seconds for x in result.attempts), 1),
                          "answers": len(result.attempts), "new_version": getattr(result, "changed", True)})
     return rows
@@ -253,7 +277,9 @@ def family_summary(rows: list[dict]) -> dict:
         if mine:
             out[family] = {"refinements": len(mine), "success": round(float(np.mean([r["ok"] for r in mine])), 3)}
     done = [r for r in rows if "seconds" in r]
+    judged = [r for r in rows if "on_sections" in r]
     out["all"] = {"refinements": len(rows), "success": round(float(np.mean([r["ok"] for r in rows])), 3) if rows else None,
+                  "success_on_sections": round(float(np.mean([r["on_sections"]["ok"] for r in judged])), 3) if judged else None,
                   "mean_seconds": round(float(np.mean([r["seconds"] for r in done])), 1) if done else None}
     return out
 
