@@ -5,9 +5,11 @@ level (calm … explosive), motions wanted or not wanted (named primitives and f
 change of a measure relative to the current version (faster/slower, higher/lower,
 wider/tighter, more/less circling, more/less variety, bigger/smaller motions), a number beyond
 the limits, each with the scope the words name ("the chorus", "the ending", "section B",
-"after 0:30", "everything"). It is a lexicon with negation, complaint and scope rules, so it
-holds up to paraphrase: "faster", "pick up the pace", "it drags", "too sluggish" and "not so
-slow" all read as *faster*; "too close to the floor" as *higher*; "no spirals" as *avoid spiral*.
+"after 0:30", "everything"). It is a lexicon with negation, complaint and scope rules, and
+readings composed of a raising or lowering word and a measure's noun ("double the pace", "tired
+of all the rotating"), so it holds up to paraphrase: "faster", "pick up the pace", "it drags",
+"too sluggish" and "not so slow" all read as *faster*; "too close to the floor" as *higher*;
+"no spirals" as *avoid spiral*.
 
 :func:`make_brief` resolves the scopes against the song's parts and fills in the music's
 default energy where the words are silent; the designer checks every answer against it with
