@@ -94,6 +94,10 @@ def test_scopes_resolve_to_the_parts_they_name():
     assert resolve_scope(ScopeSpec("ending"), song, spans, labels, loud) == (3,)
     assert resolve_scope(ScopeSpec("named", "C"), song, spans, labels, loud) == (2,)
     assert resolve_scope(ScopeSpec("after", seconds=(16.0,)), song, spans, labels, loud) == (2, 3)
+    for words, parts in (("faster in the second half", (2, 3)), ("in the first half, slower", (0, 1)),
+                         ("higher for the first minute", (0, 1, 2, 3)), ("wider in the last 10 s", (3,))):
+        scope = read_request(words).intents[0].scope
+        assert resolve_scope(scope, song, spans, labels, loud) == parts, words
     brief = make_brief("faster after 10:00", song, spans, labels, 1.73, refining=True)
     assert not brief.targets and "names no part" in brief.notes[0]
 

@@ -306,6 +306,7 @@ _SCOPE_LEXICON: list[tuple[str, str]] = [
      "all"),
     (r"(?:the )?choruse?s?|refrains?|the hook|the drop|the loud (?:part|parts|bits|bit|sections?)|"
      r"the loudest (?:part|parts|bits|section)|the big (?:part|moment)|the climax", "chorus"),
+    (r"(?:the )?(first|front|second|last|latter|back) half", "half"),
     (r"verses?", "verse"),
     (r"bridge|breakdown", "bridge"),
     (r"the quiet (?:part|parts|bits|bit|sections?)|the soft (?:parts|bits)|the calm (?:parts|bits)",
@@ -345,8 +346,9 @@ _ENGLISH = {"the", "a", "an", "and", "or", "in", "on", "at", "to", "of", "with",
 @dataclasses.dataclass(frozen=True)
 class ScopeSpec:
     """Where a wish applies, as the words say it: ``kind`` (all, chorus, verse, bridge, quiet,
-    opening, ending, middle, named, after, before, between, first, last), ``name`` (a section
-    letter or number) and ``seconds`` (time bounds), plus the words."""
+    opening, ending, middle, named, half, after, before, between, first, last), ``name`` (a
+    section letter or number; "first" or "second" half) and ``seconds`` (time bounds), plus the
+    words."""
 
     kind: str = "all"
     name: str = ""
@@ -387,9 +389,11 @@ class Reading:
 
 
 def normalise(text: str) -> str:
-    """Lower case, contractions opened, hyphens and odd punctuation as spaces."""
+    """Lower case, contractions opened, hyphens and odd punctuation as spaces, "first minute"
+    as "first 60 s"."""
     text = text.lower().replace("’", "'").replace("n't", " not").replace("-", " ")
     text = re.sub(r"[\"“”()\[\]{}*_]", " ", text)
+    text = re.sub(r"\b(first|last) minute\b", r"\1 60 s", text)
     return re.sub(r"\s+", " ", text).strip()
 
 
@@ -418,6 +422,8 @@ def _find_scope(segment: str) -> ScopeSpec | None:
         groups = [g for g in match.groups() if g is not None]
         if kind == "named":
             return ScopeSpec(kind, groups[0].upper(), (), match.group(0))
+        if kind == "half":
+            return ScopeSpec(kind, "first" if groups[0] in ("first", "front") else "second", (), match.group(0))
         if kind in ("after", "before", "first", "last", "between"):
             values = [_seconds(g) for g in groups]
             if "min" in match.group(0) and ":" not in match.group(0):
@@ -740,6 +746,8 @@ def resolve_scope(spec: ScopeSpec, analysis: Any, spans: Sequence[tuple[int, int
             index = int(spec.name) - 1
             return tuple(k for k in everything if k == index) if 0 <= index < n else ()
         return tuple(k for k in everything if labels[k] == spec.name)
+    if spec.kind == "half":
+        return _overlapping(times, *((0.0, duration / 2) if spec.name == "first" else (duration / 2, duration)))
     seconds = spec.seconds
     bounds = {"after": lambda: (seconds[0], duration), "before": lambda: (0.0, seconds[0]),
               "between": lambda: (min(seconds), max(seconds)), "first": lambda: (0.0, seconds[0]),
