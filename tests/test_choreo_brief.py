@@ -236,3 +236,12 @@ def test_spinning_asked_or_refused_in_a_first_design_is_a_motion_of_that_part():
     assert all("rotate" in goal.want[0] for goal in spin.goals if goal.want)
     calm = make_brief("avoid spinning at the start", song, spans, labels, 1.73, refining=False)
     assert [("rotate" in goal.avoid) for goal in calm.goals] == [True, False, False, False]
+
+
+@pytest.mark.parametrize("text, level, scope", [
+    ("a thunderous chorus", 1.0, "chorus"), ("frenetic in the middle", 1.0, "middle"),
+    ("a relaxing intro", 0.15, "opening"), ("a tender opening", 0.15, "opening"),
+    ("a cheerful verse", 0.75, "verse"), ("a punchy chorus", 1.0, "chorus"),
+])
+def test_a_first_design_reads_the_mood_words_as_energy(text, level, scope):
+    assert holds(read_request(text), "energy", scope=scope, level=level), read_request(text).intents

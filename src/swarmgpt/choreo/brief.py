@@ -250,14 +250,23 @@ _ENERGY_LEXICON: list[tuple[str, float]] = [
      r"hover(?:ing)? in place|not moving|stationary", LEVELS["still"]),
     (r"explosive|explode|explosion|intense|wild|frantic|furious|fierce|powerful|epic|thrilling|"
      r"crazy|high energy|high-energy|climax|climactic|peak|ecstatic|aggressive|maximal|maximum energy|"
-     r"full energy|all out|all-out|go wild|electrifying|fiery|bombastic|fast|rapid|quick", LEVELS["explosive"]),
+     r"full energy|all out|all-out|go wild|electrifying|fiery|bombastic|fast|rapid|quick|thunderous|"
+     r"frenetic|frenzied|triumphant|exciting|punchy|roaring|raging|blazing|euphoric|rousing|hard hitting|"
+     r"insane|go crazy|ferocious|turbulent|stormy|storming|heroic|"
+     r"anthemic|soaring|pounding|thumping|banging|big finish|grand finale|spectacular|dazzling", LEVELS["explosive"]),
     (r"lively|upbeat|energetic|bouncy|dynamic|playful|bright|spirited|vibrant|peppy|brisk|"
-     r"build(?:s|ing)? up|build(?:s|ing)?|crescendo|rising|growing|driving|danceable|groovy",
+     r"build(?:s|ing)? up|build(?:s|ing)?|crescendo|rising|growing|driving|danceable|groovy|cheerful|"
+     r"happy|joyful|joyous|fun|funky|jazzy|bubbly|sparkl(?:y|ing)|jaunty|perky|sprightly|chirpy|zesty|"
+     r"festive|celebratory|exuberant|animated|vivid|catchy|springy",
      LEVELS["lively"]),
-    (r"moderate|steady|medium|flowing|smooth|relaxed pace|easygoing|easy going|cruising|swaying",
+    (r"moderate|steady|medium|flowing|smooth|relaxed pace|easygoing|easy going|cruising|swaying|"
+     r"majestic|stately|elegant|measured|regal|noble|mid tempo|midtempo|walking pace|confident",
      LEVELS["moderate"]),
     (r"calm|peaceful|serene|tranquil|gentle|soft|quiet|floating|float|dreamy|relaxed|mellow|slow|"
-     r"still|meditative|soothing|delicate|hushed|placid|lazy|sleepy|ambient|graceful|drifting|drift",
+     r"still|meditative|soothing|delicate|hushed|placid|lazy|sleepy|ambient|graceful|drifting|drift|"
+     r"relaxing|tender|romantic|melancholic|melancholy|sad|wistful|pensive|reflective|contemplative|"
+     r"hypnotic|ethereal|airy|lullaby|intimate|subdued|low key|restful|sombre|somber|solemn|nostalgic|"
+     r"lyrical|velvety|silky|feathery|weightless|hazy|misty|glowing|warm|sweet|lilting",
      LEVELS["calm"]),
 ]
 
