@@ -245,3 +245,12 @@ def test_spinning_asked_or_refused_in_a_first_design_is_a_motion_of_that_part():
 ])
 def test_a_first_design_reads_the_mood_words_as_energy(text, level, scope):
     assert holds(read_request(text), "energy", scope=scope, level=level), read_request(text).intents
+
+
+def test_scoped_changes_scopes_moods_and_motions_written_later():
+    changes = [holds(read_request(t), "change", m, d, scope=s) for t, m, d, s in LATER["scoped_changes"]]
+    scopes = [holds(read_request(t), "change", scope=s) for t, s in LATER["scopes"]]
+    moods = [holds(read_request(t), "energy", scope=s, level=level) for t, level, s in LATER["moods"]]
+    motions = [holds(read_request(t), kind, primitive=p, scope=s)
+               for kind, items in LATER["motions"].items() for t, p, s in items]
+    assert min(np.mean(changes), np.mean(scopes), np.mean(moods), np.mean(motions)) >= 0.9

@@ -68,7 +68,9 @@ _FILLER = (r"(?: (?:the|some|a bit|a little|of|all|all the|a lot|much|way|any|bi
 _BACK_OFF = r"(?:dial|turn|scale|bring|take|knock|wind|pull|ease|tone) (?:the |their )?"
 #: Who a verb can act on: "bring them down", "drop the drones down", "lift everything up".
 _OBJ = r"(?:them|it|everything|the drones|the show|the swarm|the formation|all of them|the whole thing|all)"
-_CIRCLE_VERBS = r"spin|twirl|loop|orbit|rotate|circle|revolve|swirl|whirl|turn|go round|go around"
+_CIRCLE_VERBS = (r"spin(?:s|ning)?|twirl(?:s|ing)?|loop(?:s|ing)?|orbit(?:s|ing)?|rotat(?:e|es|ing)|"
+                 r"circl(?:e|es|ing)|revolv(?:e|es|ing)|swirl(?:s|ing)?|whirl(?:s|ing)?|turn(?:s|ing)?|"
+                 r"go(?:es|ing)? (?:round|around)")
 
 
 def _composed_readings() -> list[tuple[str, str, int, str]]:
@@ -438,7 +440,11 @@ def _find_scope(segment: str) -> ScopeSpec | None:
             if "min" in match.group(0) and ":" not in match.group(0):
                 values = [v * 60.0 for v in values]
             return ScopeSpec(kind, "", tuple(values), match.group(0))
-        return ScopeSpec(kind, "", (), match.group(0))
+        # "calm the verse down": the article goes with the scope's words
+        words = match.group(0)
+        if not words.startswith("the ") and segment[:match.start()].endswith("the "):
+            words = "the " + words
+        return ScopeSpec(kind, "", (), words)
     return None
 
 
