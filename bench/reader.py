@@ -11,6 +11,7 @@ counts when it names the family among the twelve and "none".
 
     .venv/bin/python bench/reader.py [--baseline 494b356] [--model] [--model-per-family 5]
 
+Also the scoped changes, scopes, moods and named or refused motions written later (``design_phrases``).
 Prints one JSON document: per phrase set, per revision, share read per family and overall.
 """
 
@@ -72,6 +73,21 @@ def lexicon_scores(pkg, phrases: dict[str, list[str]], expect: dict[str, dict]) 
     return {"share": round(hits / total, 3), "phrases": total, "per_family": out, "missed": misses}
 
 
+def later_scores(pkg) -> dict:
+    """Share read of the scoped changes, scopes, moods and motions written later."""
+    brief = importlib.import_module(f"{pkg.__name__}.choreo.brief")
+    later = json.loads((DATA / "paraphrases_written_later.json").read_text())
+    read, holds = brief.read_request, brief.holds
+    hits = {
+        "scoped_changes": [holds(read(t), "change", m, d, scope=s) for t, m, d, s in later["scoped_changes"]],
+        "scopes": [holds(read(t), "change", scope=s) for t, s in later["scopes"]],
+        "moods": [holds(read(t), "energy", scope=s, level=level) for t, level, s in later["moods"]],
+        "motions": [holds(read(t), kind, primitive=p, scope=s)
+                    for kind, items in later["motions"].items() for t, p, s in items],
+    }
+    return {name: {"share": round(sum(h) / len(h), 3), "phrases": len(h)} for name, h in hits.items()}
+
+
 def model_scores(backend, phrases: dict[str, list[str]], per_family: int) -> dict:
     choices = [*LABELS.values(), "none"]
     schema = {"type": "object", "properties": {"change": {"type": "string", "enum": choices}},
@@ -107,6 +123,7 @@ def main() -> None:
             row["model"] = model_scores(backend, phrases, args.model_per_family)
         out["sets"][name] = row
         print(json.dumps({name: {k: v["share"] for k, v in row.items()}}), file=sys.stderr, flush=True)
+    out["design_phrases"] = {rev: later_scores(pkg) for rev, pkg in revisions.items()}
     print(json.dumps(out, indent=1))
 
 
