@@ -52,7 +52,7 @@ from swarmgpt import choreo, music  # noqa: E402
 from swarmgpt.choreo import check  # noqa: E402
 from swarmgpt.choreo.brief import make_brief, read_request  # noqa: E402
 from swarmgpt.choreo.measures import measure_reference, primitives_in, rank_correlation, same_motion, sixth_edges, sixths  # noqa: E402
-from swarmgpt.choreo.parts import plan_parts  # noqa: E402
+from swarmgpt.choreo.parts import parts_of_actions, plan_parts  # noqa: E402
 from swarmgpt.music.energy import mean_dbfs  # noqa: E402
 
 NEUTRAL = "Design a drone show that fits this music."
@@ -195,12 +195,6 @@ def named_row(rev: Revision, path: Path, item: list) -> dict:
             "parts": [list(spans[k]) for k in parts], "used": sorted(used), "ok": bool(group & used)}
 
 
-def designer_parts(rev: Revision, analysis) -> tuple:
-    """The parts the designer works in and its brief reports on (decisions: 16 beats at most)."""
-    beats = getattr(rev.pkg.choreo.designer, "DECISION_PART_BEATS", None)
-    return plan_parts(analysis, max_beats=beats) if beats else plan_parts(analysis)
-
-
 def change_judged(analysis, windows: tuple, before_ref, after_ref, base, result, text: str,
                   measure: str, direction: int) -> dict:
     """Whether a refinement moved the asked measure as far as asked over the parts its words
@@ -230,13 +224,17 @@ def change_judged(analysis, windows: tuple, before_ref, after_ref, base, result,
 
 def refinement_rows(rev: Revision, path: Path, phrases: dict[str, list[str]]) -> list[dict]:
     """Each phrase refines one neutral design. A refinement counts (``ok``) when it moved the
-    asked measure over the parts the brief reports on (the designer's parts: the measure the
-    person is told, asked -> got); the same judged over the song's sections (long ones cut
-    at 32 beats, where two moves make one window) is kept beside it (``on_sections``)."""
+    asked measure over the parts the brief reports on (the design's parts, one per action: the
+    measure the person is told, asked -> got); the same judged over the song's sections (long
+    ones cut at 32 beats, where two moves make one window) is kept beside it (``on_sections``)."""
     analysis, config = rev.analyse(path), rev.config(10)
     base, _ = rev.design(analysis, config, NEUTRAL)
     before_ref = rev.render(base.choreography, analysis, config)
-    windows = {"parts": designer_parts(rev, analysis), "sections": plan_parts(analysis)}
+    # The parts the designer refines (one per action of the design) are the windows of its
+    # asked -> got; amplitude (the largest distance from where a window starts) depends on
+    # its window, so the song's sections are reported beside them.
+    windows = {"parts": parts_of_actions(analysis, base.choreography.actions) or plan_parts(analysis),
+               "sections": plan_parts(analysis)}
     rows = []
     for family, texts in phrases.items():
         measure, direction = FAMILIES[family]
