@@ -9,11 +9,10 @@ import numpy as np
 import pytest
 
 from swarmgpt.choreo import design, refine
-from swarmgpt.choreo.brief import holds, make_brief, read_request, resolve_scope, ScopeSpec
+from swarmgpt.choreo.brief import holds, make_brief, music_energy, read_request, resolve_scope, ScopeSpec, target_speed
 from swarmgpt.choreo.measures import measure, measure_reference, rank_correlation
 from swarmgpt.config import config_from_dict, load_config
 from swarmgpt.motion import REGISTRY, render
-from swarmgpt.music.energy import span_energy
 from swarmgpt.music.types import Section, analysis_from_beats
 
 from choreo_backends import FirstChoiceBackend
@@ -120,11 +119,19 @@ def test_measures_tell_turning_from_climbing():
 
 
 def test_music_energy_follows_loudness_and_tempo():
-    quiet_loud = span_energy(sectioned(120, [-28, -12]), [(0, 16), (16, 31)])
-    assert quiet_loud[1] > quiet_loud[0] + 0.3
-    slow = span_energy(sectioned(70, [-24, -24]), [(0, 16), (16, 31)])
-    fast = span_energy(sectioned(140, [-12, -12]), [(0, 16), (16, 31)])
+    spans = [(0, 16), (16, 32)]
+    # a part 4.5 dB louder flies as much faster as its RMS amplitude is larger: 1.68x
+    quiet_loud = music_energy(sectioned(120, [-24.0, -19.5]), spans, 1.73)
+    speeds = [target_speed(e, 1.73) for e in quiet_loud]
+    assert speeds[1] / speeds[0] == pytest.approx(10 ** (4.5 / 20), rel=0.02)
+    # a very quiet intro does not lift the parts after it (the old min-max scale did)
+    intro = music_energy(sectioned(120, [-32.0, -24.0, -19.5]), [(0, 16), (16, 32), (32, 47)], 1.73)
+    speeds = [target_speed(e, 1.73) for e in intro]
+    assert speeds[2] / speeds[1] == pytest.approx(10 ** (4.5 / 20), rel=0.02) and speeds[0] < speeds[1] / 2
+    slow = music_energy(sectioned(70, [-24, -24]), spans, 1.73)
+    fast = music_energy(sectioned(140, [-12, -12]), spans, 1.73)
     assert fast.mean() > slow.mean() + 0.3
+    assert target_speed(fast.mean(), 1.73) >= 2 * target_speed(slow.mean(), 1.73)
 
 
 @pytest.fixture(scope="module")

@@ -521,6 +521,32 @@ def target_speed(level: float, v_max: float) -> float:
     return float(v_max * (0.02 + _TOP_SHARE * x * x * (3.0 - 2.0 * x)))
 
 
+def energy_of_speed(speed: np.ndarray, v_max: float) -> np.ndarray:
+    """The energy level whose :func:`target_speed` is ``speed`` (m/s, any shape): the inverse of
+    the smoothstep, within the levels that move (speeds outside its range go to its ends)."""
+    levels = np.linspace(_ENERGY_FLOOR, 1.0, 1001)
+    speeds = np.array([target_speed(level, v_max) for level in levels])
+    return np.interp(np.asarray(speed, dtype=float), speeds, levels)
+
+
+def music_energy(analysis: Any, spans: Sequence[tuple[int, int]], v_max: float) -> np.ndarray:
+    """The music's default energy of each part, in [0, 1]: the level whose target speed is the
+    song's (:func:`swarmgpt.music.energy.song_energy`) times the part's loudness pace
+    (:func:`swarmgpt.music.energy.span_pace`), so the parts' target speeds stand in the ratio
+    of their RMS amplitudes.
+
+    Args:
+        spans: (start beat, end beat) per part.
+
+    Returns:
+        shape (P,).
+    """
+    from swarmgpt.music.energy import song_energy, span_pace
+
+    song_speed = target_speed(song_energy(analysis), v_max)
+    return energy_of_speed(song_speed * span_pace(analysis, spans), v_max)
+
+
 def speed_band(level: float, v_max: float) -> tuple[float, float]:
     """The mean speeds (m/s) that count as ``level``."""
     if level <= 0.02:
@@ -677,13 +703,13 @@ def make_brief(request: str, analysis: Any, spans: Sequence[tuple[int, int]], la
             the words do not name stay as they are).
         arena_top: the highest point of the room, m.
     """
-    from swarmgpt.music.energy import mean_dbfs, span_energy
+    from swarmgpt.music.energy import span_dbfs
 
     reading = read_request(request)
     spans = tuple((int(a), int(b)) for a, b in spans)
     n = len(spans)
-    music = span_energy(analysis, spans)
-    loudness = np.array([mean_dbfs(analysis.beat_dbfs[a:max(b, a + 1)]) for a, b in spans])
+    music = music_energy(analysis, spans, v_max)
+    loudness = span_dbfs(analysis, spans)
     energy = list(music)
     energy_words = [""] * n
     want: list[list[tuple[str, ...]]] = [[] for _ in range(n)]

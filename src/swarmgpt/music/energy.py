@@ -1,10 +1,13 @@
-"""How lively each stretch of a song is: loudness, onset density, novelty and tempo folded into
-one motion-energy level in [0, 1] per span of beats.
+"""How lively a song is, and how much livelier its loud stretches are than its quiet ones.
 
-The choreographer uses it as the default energy of a part where the person's words say
-nothing: quiet parts calm, loud parts lively, a fast loud song livelier than a slow quiet one.
-Loudness counts twice: relative to the rest of the song (so a song's own contrast shows) and
-absolute (so songs differ from each other).
+The choreographer uses both where the person's words say nothing: the song's level (tempo,
+absolute loudness, onset density) sets how fast the show flies on the whole, a fast loud song
+livelier than a slow quiet one; each stretch's loudness *relative to the song's mean* sets how
+much faster or slower than that it flies. The relative term is a ratio of RMS amplitudes
+(:func:`loudness_pace`): a part 6 dB louder than another is twice as fast, whatever the song's
+quietest or loudest moment (a min-max scale put a verse 4.5 dB under its chorus at 0.8 of the
+range behind a very quiet intro, and it flew as fast as the chorus). The same ratio, beat by
+beat, sets the pace within an action (:func:`swarmgpt.motion.timeline.plan_actions`).
 """
 
 from __future__ import annotations
@@ -21,17 +24,53 @@ QUIET_DBFS, LOUD_DBFS = -32.0, -10.0
 SLOW_BPM, FAST_BPM = 60.0, 140.0
 #: Onsets per second mapped to 1 of the onset-density term.
 BUSY_ONSETS_PER_S = 4.0
-#: Below this loudness range (dB) a song has no contrast of its own: the relative term is 0.5.
-FLAT_RANGE_DB = 3.0
-#: The song's own loudness contrast leads (a busy but quieter verse must not outrun a loud
-#: chorus: the demo's verse has twice the chorus's onsets); tempo sets songs apart.
+#: The song's level: tempo sets songs apart most; a song's own loudness contrast is not in it
+#: (it sets the parts apart, see :func:`loudness_pace`) and counts as its middle, 0.5.
 WEIGHTS = {"relative_loudness": 0.5, "loudness": 0.1, "onsets": 0.1, "tempo": 0.3}
+#: Speed goes as the RMS amplitude relative to the song's mean to this power: 1 doubles the
+#: speed for 6 dB (a part 4.5 dB louder flies 1.7x as fast).
+PACE_EXPONENT = 1.0
+#: The pace of a stretch stays within [1 / MAX_PACE, MAX_PACE] of the song's (a near-silent
+#: break would otherwise stop the show, a lone hit spike it).
+MAX_PACE = 4.0
 
 
 def mean_dbfs(dbfs: np.ndarray) -> float:
     """The loudness of a run of beats: the mean power of their RMS levels, dBFS."""
     power = np.power(10.0, np.asarray(dbfs, dtype=float) / 10.0)
     return float(10.0 * np.log10(max(power.mean(), 1e-12)))
+
+
+def loudness_pace(dbfs: np.ndarray, reference_dbfs: float) -> np.ndarray:
+    """How fast a stretch of loudness ``dbfs`` moves relative to one at ``reference_dbfs``:
+    (A / A_ref) ** :data:`PACE_EXPONENT`, A the RMS amplitude, within
+    [1 / :data:`MAX_PACE`, :data:`MAX_PACE`].
+
+    Args:
+        dbfs: any shape, dBFS.
+
+    Returns:
+        same shape, dimensionless, > 0.
+    """
+    ratio = np.power(10.0, PACE_EXPONENT * (np.asarray(dbfs, dtype=float) - reference_dbfs) / 20.0)
+    return np.clip(ratio, 1.0 / MAX_PACE, MAX_PACE)
+
+
+def beat_pace(beat_dbfs: np.ndarray) -> np.ndarray:
+    """How fast the show moves at each beat: (A / A_mean) ** :data:`PACE_EXPONENT`, A the
+    beat's RMS amplitude and A_mean the song's; not bounded (the timeline keeps the pace
+    within an action to a range of its own).
+
+    Args:
+        beat_dbfs: shape (B,), dBFS.
+
+    Returns:
+        shape (B,), dimensionless, > 0.
+    """
+    beat_dbfs = np.asarray(beat_dbfs, dtype=float)
+    if not beat_dbfs.size:
+        return np.ones(0)
+    return np.power(10.0, PACE_EXPONENT * (beat_dbfs - mean_dbfs(beat_dbfs)) / 20.0)
 
 
 def onset_density(novelty: np.ndarray, rate: float, start: float, end: float,
@@ -51,40 +90,34 @@ def onset_density(novelty: np.ndarray, rate: float, start: float, end: float,
     return float(peaks.sum() / (end - start))
 
 
-def span_features(analysis: MusicAnalysis, spans: Sequence[tuple[int, int]]) -> dict[str, np.ndarray]:
-    """Per span of beats [start, end]: loudness (dBFS), mean beat novelty, onsets per second.
+def span_dbfs(analysis: MusicAnalysis, spans: Sequence[tuple[int, int]]) -> np.ndarray:
+    """The loudness of each span of beats [start, end] (:func:`mean_dbfs` of its beats), dBFS,
+    shape (P,)."""
+    return np.array([mean_dbfs(analysis.beat_dbfs[a:max(b, a + 1)]) for a, b in spans], dtype=float)
 
-    Returns:
-        {"dbfs": (P,), "novelty": (P,), "onsets": (P,)}.
+
+def song_energy(analysis: MusicAnalysis) -> float:
+    """The motion energy of the song as a whole, in [0, 1] (0 calm, 1 as lively as it gets):
+    tempo, absolute loudness and onset density; the song's own contrast counts as its middle.
     """
+    dbfs = mean_dbfs(analysis.beat_dbfs) if analysis.beat_dbfs.size else QUIET_DBFS
+    absolute = float(np.clip((dbfs - QUIET_DBFS) / (LOUD_DBFS - QUIET_DBFS), 0.0, 1.0))
     times = analysis.beat_times
-    dbfs, novelty, onsets = [], [], []
-    for start, end in spans:
-        beats = slice(start, max(end, start + 1))
-        dbfs.append(mean_dbfs(analysis.beat_dbfs[beats]))
-        novelty.append(float(np.mean(analysis.beat_novelty[beats])))
-        onsets.append(onset_density(analysis.novelty, analysis.novelty_rate, float(times[start]), float(times[end])))
-    return {"dbfs": np.array(dbfs), "novelty": np.array(novelty), "onsets": np.array(onsets)}
-
-
-def span_energy(analysis: MusicAnalysis, spans: Sequence[tuple[int, int]]) -> np.ndarray:
-    """The motion energy of each span of beats, in [0, 1] (0 calm, 1 as lively as it gets).
-
-    Args:
-        spans: (start beat, end beat) per span.
-
-    Returns:
-        shape (P,).
-    """
-    features = span_features(analysis, spans)
-    dbfs = features["dbfs"]
-    loud_range = float(np.ptp(dbfs)) if dbfs.size else 0.0
-    relative = (dbfs - dbfs.min()) / loud_range if loud_range >= FLAT_RANGE_DB else np.full_like(dbfs, 0.5)
-    absolute = np.clip((dbfs - QUIET_DBFS) / (LOUD_DBFS - QUIET_DBFS), 0.0, 1.0)
     # Without a novelty curve (a synthetic analysis) the beat novelty stands in for onsets.
-    onsets = (np.clip(features["onsets"] / BUSY_ONSETS_PER_S, 0.0, 1.0) if analysis.novelty.size
-              else np.clip(features["novelty"], 0.0, 1.0))
+    if analysis.novelty.size and times.size >= 2:
+        onsets = float(np.clip(onset_density(analysis.novelty, analysis.novelty_rate, float(times[0]),
+                                             float(times[-1])) / BUSY_ONSETS_PER_S, 0.0, 1.0))
+    else:
+        onsets = float(np.clip(np.mean(analysis.beat_novelty), 0.0, 1.0)) if analysis.beat_novelty.size else 0.0
     tempo = float(np.clip((analysis.tempo_bpm - SLOW_BPM) / (FAST_BPM - SLOW_BPM), 0.0, 1.0))
-    energy = (WEIGHTS["relative_loudness"] * relative + WEIGHTS["loudness"] * absolute
+    energy = (WEIGHTS["relative_loudness"] * 0.5 + WEIGHTS["loudness"] * absolute
               + WEIGHTS["onsets"] * onsets + WEIGHTS["tempo"] * tempo)
-    return np.clip(energy, 0.0, 1.0)
+    return float(np.clip(energy, 0.0, 1.0))
+
+
+def span_pace(analysis: MusicAnalysis, spans: Sequence[tuple[int, int]]) -> np.ndarray:
+    """How fast each span of beats moves relative to the song as a whole: the
+    :func:`loudness_pace` of its loudness against the song's mean, shape (P,)."""
+    if not analysis.beat_dbfs.size:
+        return np.ones(len(spans))
+    return loudness_pace(span_dbfs(analysis, spans), mean_dbfs(analysis.beat_dbfs))
