@@ -6,9 +6,9 @@ import numpy as np
 
 from swarmgpt.config import SwarmConfig
 from swarmgpt.errors import ChoreographyError
-from swarmgpt.motion.timeline import ActionTimeline, action_drones, plan_actions
+from swarmgpt.motion.timeline import ActionTimeline, action_drones
 from swarmgpt.motion.types import Choreography, Reference
-from swarmgpt.motion.validate import show_end, waypoint_timeline
+from swarmgpt.motion.validate import planned_actions, show_end, waypoint_timeline
 from swarmgpt.music.types import MusicAnalysis
 
 
@@ -53,7 +53,7 @@ def render(choreography: Choreography, analysis: MusicAnalysis, config: SwarmCon
         beats = np.array([w.beat for w in choreography.waypoints], dtype=int)
         mask = np.ones((config.n_drones, beats.size), dtype=bool)
     else:
-        planned, failures = plan_actions(list(enumerate(choreography.actions)), analysis.beat_times, config)
+        planned, failures = planned_actions(list(enumerate(choreography.actions)), analysis, config)
         if failures:
             raise ChoreographyError([f"action {i}: {message}" for i, message in failures])
         timeline = ActionTimeline(np.asarray(config.positions, dtype=float), tuple(planned))

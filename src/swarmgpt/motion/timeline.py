@@ -8,11 +8,11 @@ times, and the validator samples them to measure what they ask of the drones.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
+from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
 
 from swarmgpt.config import SwarmConfig
 from swarmgpt.motion.path import Path, PrimitiveFailure, ease
@@ -25,6 +25,12 @@ RAMP_SHARE = 0.2
 #: The even pace is flown where a check at this rate (Hz, at least this many samples) finds
 #: its peak speed and acceleration this share below the limits.
 PACE_CHECK_RATE, PACE_CHECK_SAMPLES, PACE_CHECK_MARGIN = 25.0, 65, 0.03
+#: The pace within an action follows its beats' pace averaged over about this many beats (a bar
+#: of 4/4: the RMS at one beat swings with its kick or snare), kept within this factor of the
+#: action's mean pace either way; below this spread it is flown at the even pace.
+PACE_SMOOTHING_BEATS, PACE_SPREAD, PACE_FLAT = 4, 2.0, 1e-3
+#: Nodes of the loudness time law's integrand: per beat, and at least.
+_WARP_NODES_PER_BEAT, _MIN_WARP_NODES = 16, 129
 #: The inverse time law: a table of ease over [-1, 2] for the first guess, then Newton steps.
 _INVERSE_GRID = np.linspace(-1.0, 2.0, 3001)
 _INVERSE_STEPS = 5
@@ -56,6 +62,67 @@ def even_progress(u: np.ndarray, ramp: float = RAMP_SHARE) -> np.ndarray:
                     np.where(u > 1.0 - ramp, 1.0 - ramp_in(1.0 - u), rate * (u - 0.5 * ramp)))
 
 
+def _even_rate(u: np.ndarray, ramp: float = RAMP_SHARE) -> tuple[np.ndarray, np.ndarray]:
+    """P' and P'' of :func:`even_progress` on [0, 1] (u any shape)."""
+    rate = 1.0 / (1.0 - ramp)
+    x = np.clip(np.minimum(u, 1.0 - u) / ramp, 0.0, 1.0)
+    side = np.where(u < 0.5, 1.0, -1.0)
+    return rate * x * x * (3.0 - 2.0 * x), side * rate * 6.0 * x * (1.0 - x) / ramp
+
+
+def smoothed_pace(pace: np.ndarray, beats: int = PACE_SMOOTHING_BEATS) -> np.ndarray:
+    """A run of beats' pace averaged over about ``beats`` beats around each (a centred window,
+    cut at the run's ends), relative to its mean and kept within [1 / :data:`PACE_SPREAD`,
+    :data:`PACE_SPREAD`].
+
+    Args:
+        pace: shape (K,), > 0, any scale.
+
+    Returns:
+        shape (K,), dimensionless.
+    """
+    pace = np.asarray(pace, dtype=float)
+    half = beats // 2
+    window = np.ones(2 * half + 1)
+    window[[0, -1]] = 0.5 if beats % 2 == 0 else 1.0
+    total = np.convolve(pace, window, mode="same") / np.convolve(np.ones_like(pace), window, mode="same")
+    return np.clip(total / total.mean(), 1.0 / PACE_SPREAD, PACE_SPREAD)
+
+
+def loudness_progress(beat_u: np.ndarray, pace: np.ndarray, ramp: float = RAMP_SHARE
+                      ) -> Callable[[np.ndarray], np.ndarray] | None:
+    """A time law P(u) like :func:`even_progress` whose rate follows the beats' pace: P' is
+    proportional to the even pace's rate times g(u), g the monotone cubic through each beat's
+    :func:`smoothed_pace`. P(0) = 0 and P(1) = 1 (the action starts and ends on its beats),
+    P' and P'' are 0 at both ends and P'' is continuous (the drones' acceleration stays
+    continuous); P is the integral of a cubic Hermite interpolant of its rate.
+
+    Args:
+        beat_u: the action's beats as shares of it, shape (K,), increasing from 0 to 1.
+        pace: each of those beats' pace, shape (K,), > 0, any scale.
+
+    Returns:
+        P over u (any shape), or None where the pace hardly varies (the even pace then).
+    """
+    beat_u = np.asarray(beat_u, dtype=float)
+    relative = smoothed_pace(pace)
+    if beat_u.size < 2 or float(np.ptp(relative)) < PACE_FLAT:
+        return None
+    g = PchipInterpolator(beat_u, relative)
+    u = np.linspace(0.0, 1.0, max(_MIN_WARP_NODES, _WARP_NODES_PER_BEAT * (beat_u.size - 1) + 1))
+    rate, slope = _even_rate(u, ramp)
+    integrand = CubicHermiteSpline(u, rate * g(u), slope * g(u) + rate * g(u, 1))
+    law = integrand.antiderivative()
+    total = float(law(1.0))
+
+    def progress(v: np.ndarray) -> np.ndarray:
+        v = np.asarray(v, dtype=float)
+        # the action's ends exactly: its start and end are waypoints on the beats
+        return np.where(v == 1.0, 1.0, law(v) / total)
+
+    return progress
+
+
 def ease_inverse(s: np.ndarray) -> np.ndarray:
     """The u with ease(u) = s, for the minimum-jerk law of :func:`swarmgpt.motion.path.ease`
     (which rises monotonically on the whole real line): a guess from a table, the cube root
@@ -75,9 +142,10 @@ def ease_inverse(s: np.ndarray) -> np.ndarray:
     return np.where(s == 0.0, 0.0, np.where(s == 1.0, 1.0, u))
 
 
-def evenly_paced(path: Path) -> Path:
+def evenly_paced(path: Path, progress: Callable[[np.ndarray], np.ndarray] = even_progress) -> Path:
     """The same path flown at an even pace: a primitive's eased local time t is replaced by
-    the t' where its ease reaches :func:`even_progress` (t' = D·ease⁻¹(P(t / D))), so an eased
+    the t' where its ease reaches ``progress`` (t' = D·ease⁻¹(P(t / D)), by default
+    :func:`even_progress`; :func:`loudness_progress` for a pace that follows the music), so an eased
     motion moves at a steady speed through the middle of its action instead of peaking in a
     bell at 1.9x its mean. The drones visit the same points in the same order (the room and
     every drone's distance travelled, hence its mean speed, are unchanged; the whole group is
@@ -90,7 +158,7 @@ def evenly_paced(path: Path) -> Path:
     duration = path.duration
 
     def at(t: np.ndarray) -> np.ndarray:
-        return path.at(duration * ease_inverse(even_progress(np.asarray(t, dtype=float) / duration)))
+        return path.at(duration * ease_inverse(progress(np.asarray(t, dtype=float) / duration)))
 
     return Path(duration, at)
 
@@ -101,36 +169,46 @@ def keeps_its_own_time(primitive: Any) -> bool:
     return any(p.unit.endswith("/s") for p in primitive.params)
 
 
-def paced(primitive: Any, path: Path) -> Path:
-    """A primitive's planned path :func:`evenly_paced`, unless it :func:`keeps_its_own_time`
-    (then the path itself); the limits are not checked (see :func:`flown_path`)."""
-    return path if keeps_its_own_time(primitive) else evenly_paced(path)
+def paced(primitive: Any, path: Path,
+          progress: Callable[[np.ndarray], np.ndarray] = even_progress) -> Path:
+    """A primitive's planned path :func:`evenly_paced` along ``progress``, unless it
+    :func:`keeps_its_own_time` (then the path itself); the limits are not checked (see
+    :func:`flown_path`)."""
+    return path if keeps_its_own_time(primitive) else evenly_paced(path, progress)
+
+
+def _keeps_limits(path: Path, config: SwarmConfig) -> bool:
+    """Whether ``path`` keeps to the speed and acceleration limits with
+    :data:`PACE_CHECK_MARGIN` to spare, checked at :data:`PACE_CHECK_RATE`."""
+    # A check at a quarter of the validator's rate with a margin to spare (the validator then
+    # checks the chosen path at its full rate): this runs for every action whenever a
+    # choreography is planned, and at 200 drones the full check doubled a design's time.
+    duration = path.duration
+    t = np.linspace(0.0, duration, max(PACE_CHECK_SAMPLES, int(np.ceil(duration * PACE_CHECK_RATE)) + 1))
+    _, vel, acc = path.derivatives(t)
+    share = 1.0 - PACE_CHECK_MARGIN
+    return bool(np.sqrt(np.einsum("ntk,ntk->nt", vel, vel).max(initial=0.0)) <= share * config.limits.v_max
+                and np.sqrt(np.einsum("ntk,ntk->nt", acc, acc).max(initial=0.0)) <= share * config.limits.a_max)
 
 
 def flown_path(primitive: Any, start: np.ndarray, duration: float, params: Mapping[str, Any],
-               config: SwarmConfig, drones: np.ndarray | None = None) -> Path:
-    """The path a primitive flies in a show: :func:`evenly_paced` where that keeps to the speed
-    and acceleration limits with :data:`PACE_CHECK_MARGIN` to spare (the even pace peaks lower
-    in speed, ~1.6x higher in acceleration) and the primitive states no rate, else its own
-    eased path (so every choreography that validated before still does, with the same
-    numbers).
+               config: SwarmConfig, drones: np.ndarray | None = None,
+               progress: Callable[[np.ndarray], np.ndarray] | None = None) -> Path:
+    """The path a primitive flies in a show: paced along ``progress`` (the music's pace, see
+    :func:`loudness_progress`) where that keeps to the speed and acceleration limits with
+    :data:`PACE_CHECK_MARGIN` to spare, else :func:`evenly_paced` where that does (the even
+    pace peaks lower in speed, ~1.6x higher in acceleration), else, and whenever the primitive
+    states a rate, its own eased path (so every choreography that validated before still does,
+    with the same numbers). The drones visit the same points in the same order whichever it is.
 
     Raises:
         PrimitiveFailure: the primitive cannot be planned.
     """
     path = primitive.plan(start, duration, params, config, drones)
-    even = paced(primitive, path)
-    if even is path:
+    if keeps_its_own_time(primitive):
         return path
-    # A check at a quarter of the validator's rate with a margin to spare (the validator then
-    # checks the chosen path at its full rate): this runs for every action whenever a
-    # choreography is planned, and at 200 drones the full check doubled a design's time.
-    t = np.linspace(0.0, duration, max(PACE_CHECK_SAMPLES, int(np.ceil(duration * PACE_CHECK_RATE)) + 1))
-    _, vel, acc = even.derivatives(t)
-    share = 1.0 - PACE_CHECK_MARGIN
-    within = (np.sqrt(np.einsum("ntk,ntk->nt", vel, vel).max(initial=0.0)) <= share * config.limits.v_max
-              and np.sqrt(np.einsum("ntk,ntk->nt", acc, acc).max(initial=0.0)) <= share * config.limits.a_max)
-    return even if within else path
+    laws = ([progress] if progress is not None else []) + [even_progress]
+    return next((flown for flown in (evenly_paced(path, law) for law in laws) if _keeps_limits(flown, config)), path)
 
 
 def action_drones(action: Action, n_drones: int) -> np.ndarray:
@@ -158,16 +236,33 @@ class PlannedAction:
     path: Path
 
 
-def plan_actions(actions: list[tuple[int, Action]], beat_times: np.ndarray, config: SwarmConfig
-                 ) -> tuple[list[PlannedAction], list[tuple[int, str]]]:
+def action_progress(beat_times: np.ndarray, beat_pace: np.ndarray | None, start_beat: int,
+                    end_beat: int) -> Callable[[np.ndarray], np.ndarray] | None:
+    """The :func:`loudness_progress` of an action over beats [start_beat, end_beat], or None
+    (the even pace) without a pace or where it hardly varies.
+
+    Args:
+        beat_times: shape (B,), s; beat_pace: shape (B,), > 0, or None.
+    """
+    if beat_pace is None or end_beat <= start_beat:
+        return None
+    times = np.asarray(beat_times[start_beat:end_beat + 1], dtype=float)
+    return loudness_progress((times - times[0]) / (times[-1] - times[0]), beat_pace[start_beat:end_beat + 1])
+
+
+def plan_actions(actions: list[tuple[int, Action]], beat_times: np.ndarray, config: SwarmConfig,
+                 beat_pace: np.ndarray | None = None) -> tuple[list[PlannedAction], list[tuple[int, str]]]:
     """Plan actions in time order, each from where its drones are when it starts, each path as
-    :func:`flown_path` flies it.
+    :func:`flown_path` flies it: its progress following ``beat_pace`` where one is given.
 
     Args:
         actions: (index in the choreography, action) pairs whose fields are valid and which do
             not overlap on any drone.
         beat_times: shape (B,), s.
         config: the swarm.
+        beat_pace: how fast the show moves at each beat, shape (B,), > 0, any scale (only
+            ratios within an action count; :func:`swarmgpt.music.energy.beat_pace` makes it
+            from the beats' loudness), or None for the even pace.
 
     Returns:
         (planned actions in time order, failures as (index, message)); a failed action leaves
@@ -179,7 +274,9 @@ def plan_actions(actions: list[tuple[int, Action]], beat_times: np.ndarray, conf
         drones = action_drones(action, config.n_drones)
         t_start, t_end = float(beat_times[action.start_beat]), float(beat_times[action.end_beat])
         try:
-            path = flown_path(REGISTRY[action.primitive], state[drones], t_end - t_start, action.params, config, drones)
+            progress = action_progress(beat_times, beat_pace, action.start_beat, action.end_beat)
+            path = flown_path(REGISTRY[action.primitive], state[drones], t_end - t_start, action.params, config,
+                              drones, progress)
         except PrimitiveFailure as exc:
             failures.append((index, str(exc)))
             continue

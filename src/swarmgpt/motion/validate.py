@@ -27,6 +27,7 @@ from swarmgpt.motion.separation import separation_problems
 from swarmgpt.motion.timeline import (ActionTimeline, PlannedAction, WaypointTimeline, action_drones,
                                       plan_actions, waypoint_knots)
 from swarmgpt.motion.types import Action, Choreography, Waypoint
+from swarmgpt.music.energy import beat_pace
 from swarmgpt.music.types import MusicAnalysis
 
 ACTION_KEYS = ("primitive", "drones", "start_beat", "end_beat", "params")
@@ -37,6 +38,14 @@ LIMIT_SLACK = 1e-6
 SEGMENT_SAMPLES = 48
 #: At most this many drone pairs are named per waypoint row.
 PAIRS_SHOWN = 3
+
+
+def planned_actions(actions: list[tuple[int, Action]], analysis: MusicAnalysis, config: SwarmConfig
+                    ) -> tuple[list[PlannedAction], list[tuple[int, str]]]:
+    """:func:`~swarmgpt.motion.timeline.plan_actions` on the song's beats, each action's pace
+    following its beats' loudness (:func:`swarmgpt.music.energy.beat_pace`): what validation,
+    rendering and the separation check all fly."""
+    return plan_actions(actions, analysis.beat_times, config, beat_pace(analysis.beat_dbfs))
 
 
 def _is_int(value: Any) -> bool:
@@ -229,7 +238,7 @@ def _parse_actions(data: Any, analysis: MusicAnalysis, config: SwarmConfig, prob
     catalogue = registry_for(config)
     parsed = [(i, _parse_action(i, item, catalogue, analysis, config, problems)) for i, item in enumerate(data)]
     valid = [(i, a) for i, a in parsed if a is not None]
-    planned, failures = plan_actions(_without_overlaps(valid, config.n_drones, problems), analysis.beat_times, config)
+    planned, failures = planned_actions(_without_overlaps(valid, config.n_drones, problems), analysis, config)
     by_index = dict(valid)
     for index, message in failures:
         action = by_index[index]
@@ -446,7 +455,7 @@ def implied_limits(choreography: Choreography, analysis: MusicAnalysis, config: 
     Returns:
         one entry per plannable action, in time order.
     """
-    planned, _ = plan_actions(list(enumerate(choreography.actions)), analysis.beat_times, config)
+    planned, _ = planned_actions(list(enumerate(choreography.actions)), analysis, config)
     out = []
     for item in planned:
         limits = path_limits(item.path)
