@@ -3,7 +3,9 @@ Today's code and a baseline revision side by side in one process, on real audio,
 embedded model (SmolLM2-135M) unless ``OPENAI_BASE_URL`` names another.
 
 Songs: the demo song and songs rendered here through fluidsynth from tests/songs.py
-(``dance_128`` lively, ``ballad_72`` slow, ``sections_126`` with a loud chorus). Every figure is
+(``dance_128`` lively, ``ballad_72`` slow, ``sections_126`` with a loud chorus, ``crescendo_120``
+swelling 24 dB inside one long section, ``bridge_112`` with a bridge 5 dB under the band on
+either side). Every figure is
 measured on the rendered reference with :mod:`swarmgpt.choreo.measures` (the same measures for
 both revisions):
 
@@ -98,7 +100,7 @@ def songs() -> dict[str, Path]:
     from songs import get_song
 
     out = {"demo": music.demo_song_path()}
-    for name in ("dance_128", "ballad_72", "sections_126"):
+    for name in ("dance_128", "ballad_72", "sections_126", "crescendo_120", "bridge_112"):
         out[name] = get_song(name).path
     return out
 

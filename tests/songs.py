@@ -470,6 +470,60 @@ def fast_160() -> Arrangement:
     return arr
 
 
+def crescendo_120() -> Arrangement:
+    """A long crescendo, 120 BPM: a soft intro (A, 4 bars), then one 16-bar section (B) whose
+    band swells bar by bar from a whisper to full force, and a loud close (C, 4 bars): the
+    loudness rises inside a section, and inside each action the choreographer gives it."""
+    arr = Arrangement("crescendo_120", n_beats=24 * 4, tempo=120)
+    prog = ["A:min", "F:maj", "C:maj", "G:maj"]
+    arr.section(arr.bar(0), "A")
+    labels = lay_chords(arr, prog, 0, 4)
+    pad_chords(arr, "strings", labels, 0, low=57, vel=40)
+    arpeggio(arr, "piano", labels, 0, low=57, vel=45, step=1.0)
+    arr.section(arr.bar(4), "B")
+    for k in range(16):
+        bar, share = 4 + k, k / 15
+        (label,) = lay_chords(arr, prog[k % 4:] + prog[:k % 4], bar, 1)
+        vel = int(round(35 + 85 * share))
+        pad_chords(arr, "strings", [label], bar, low=57, vel=vel)
+        arpeggio(arr, "piano", [label], bar, low=57, vel=min(vel + 5, 127), step=0.5)
+        bass_line(arr, "bass", [label], bar, pattern=(0, 2), dur=1.8, vel=vel, low=33)
+        rock_drums(arr, bar, 1, hats=0.5 if k >= 8 else 0, kick=(0, 2), snare=(1, 3), vel=vel, crash=False)
+    arr.section(arr.bar(20), "C")
+    labels = lay_chords(arr, prog, 20, 4)
+    pad_chords(arr, "strings", labels, 20, low=57, vel=120)
+    block_chords(arr, "organ", labels, 20, low=60, vel=100, pattern=[0, 1, 2, 3])
+    bass_line(arr, "bass", labels, 20, pattern=tuple(i / 2 for i in range(8)), dur=0.4, vel=115, low=33)
+    rock_drums(arr, 20, 4, hats=0.5, kick=(0, 1.5, 2), snare=(1, 3), vel=120)
+    return arr
+
+
+def bridge_112() -> Arrangement:
+    """Loud, quiet, loud at 112 BPM: a full band (A, 8 bars), a softer bridge of piano, pad and
+    bass without drums (B, 8 bars), the band again (A, 8 bars)."""
+    arr = Arrangement("bridge_112", n_beats=24 * 4, tempo=112)
+    loud, soft = ["D:maj", "B:min", "G:maj", "A:maj"], ["E:min", "C:maj", "G:maj", "D:maj"]
+    for letter, bar in (("A", 0), ("B", 8), ("A", 16)):
+        arr.section(arr.bar(bar), letter)
+        if letter == "A":
+            labels = lay_chords(arr, loud, bar, 8)
+            rock_drums(arr, bar, 8, hats=0.5, kick=(0, 2, 2.5), snare=(1, 3), vel=115)
+            bass_line(arr, "bass", labels, bar, pattern=tuple(i / 2 for i in range(8)), dur=0.4, vel=105, low=33)
+            block_chords(arr, "steel", labels, bar, low=55, vel=95, pattern=[0, 1, 2, 3])
+            melody(arr, "lead", labels, bar, rhythm=(0, 1, 1.5, 2, 3), vel=95, seed=3, low=67)
+        else:
+            labels = lay_chords(arr, soft, bar, 8)
+            arpeggio(arr, "piano", labels, bar, low=55, vel=80, step=0.5)
+            pad_chords(arr, "pad", labels, bar, low=60, vel=70)
+            bass_line(arr, "fretless", labels, bar, pattern=(0,), dur=3.8, vel=70, low=33)
+    return arr
+
+
+#: Songs of strong loudness contrast for the choreographer's bench and tests (not in the scored
+#: beat and chord set).
+CONTRAST_SONGS = {f.__name__: f for f in (crescendo_120, bridge_112)}
+
+
 SONGS = {f.__name__: f for f in (piano_90, band_110, dance_128, waltz_108, funk_100,
                                  tempo_change, silent_intro, strings_84, melodic_120, ballad_72,
                                  sections_126, fast_160)}
@@ -563,7 +617,8 @@ def song_from(arr: Arrangement, path: Path) -> Song:
 
 
 def get_song(name: str, cache: Path | None = None) -> Song:
-    arr = SONGS[name]()
+    """A song of :data:`SONGS` or :data:`CONTRAST_SONGS`, rendered (cached)."""
+    arr = {**SONGS, **CONTRAST_SONGS}[name]()
     return song_from(arr, render(arr, cache))
 
 
