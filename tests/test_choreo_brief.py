@@ -13,6 +13,7 @@ from swarmgpt.choreo.brief import holds, make_brief, music_energy, read_request,
 from swarmgpt.choreo.measures import measure, measure_reference, rank_correlation
 from swarmgpt.config import config_from_dict, load_config
 from swarmgpt.motion import REGISTRY, render
+from swarmgpt.music.energy import PACE_EXPONENT
 from swarmgpt.music.types import Section, analysis_from_beats
 
 from choreo_backends import FirstChoiceBackend
@@ -120,14 +121,16 @@ def test_measures_tell_turning_from_climbing():
 
 def test_music_energy_follows_loudness_and_tempo():
     spans = [(0, 16), (16, 32)]
-    # a part 4.5 dB louder flies as much faster as its RMS amplitude is larger: 1.68x
+    # a part 4.5 dB louder flies faster as a power of its larger RMS amplitude: 1.96x
+    ratio = 10 ** (PACE_EXPONENT * 4.5 / 20)
+    assert 1.5 <= ratio <= 2.0
     quiet_loud = music_energy(sectioned(120, [-24.0, -19.5]), spans, 1.73)
     speeds = [target_speed(e, 1.73) for e in quiet_loud]
-    assert speeds[1] / speeds[0] == pytest.approx(10 ** (4.5 / 20), rel=0.02)
+    assert speeds[1] / speeds[0] == pytest.approx(ratio, rel=0.02)
     # a very quiet intro does not lift the parts after it (the old min-max scale did)
     intro = music_energy(sectioned(120, [-32.0, -24.0, -19.5]), [(0, 16), (16, 32), (32, 47)], 1.73)
     speeds = [target_speed(e, 1.73) for e in intro]
-    assert speeds[2] / speeds[1] == pytest.approx(10 ** (4.5 / 20), rel=0.02) and speeds[0] < speeds[1] / 2
+    assert speeds[2] / speeds[1] == pytest.approx(ratio, rel=0.02) and speeds[0] < speeds[1] / 2
     slow = music_energy(sectioned(70, [-24, -24]), spans, 1.73)
     fast = music_energy(sectioned(140, [-12, -12]), spans, 1.73)
     assert fast.mean() > slow.mean() + 0.3
@@ -209,3 +212,11 @@ def test_a_first_design_is_offered_only_options_near_its_target_speed():
     # fewer than two primitives near the target: the two nearest, whatever their distance
     offered, fits = choose(options[3:], kinds, goal, None, 1.73, (), ())
     assert fits and [o.primitive for o in offered] == ["zig_zag", "wave"]
+    # only a recent primitive is fast enough: variety gives way to the music's energy
+    options = [option("form_layers", 0.4 * target), option("wave", 0.85 * target), option("rotate", 0.3 * target)]
+    kinds = {"form_layers": "formation", "wave": "motion", "rotate": "motion"}
+    offered, fits = choose(options, kinds, goal, None, 1.73, (), ("wave",))
+    assert fits and [o.primitive for o in offered] == ["wave"]
+    offered, _ = choose(options + [option("helix", 0.9 * target)], {**kinds, "helix": "motion"}, goal, None,
+                        1.73, (), ("wave",))
+    assert [o.primitive for o in offered][0] == "helix"  # a fresh one that fits comes first

@@ -44,7 +44,7 @@ def test_the_speed_rises_with_a_crescendo_inside_one_action(config):
     flat, _, even = _speeds(song(np.full(CRESCENDO.size, -20.0)), config)
     quarters = np.array_split(np.arange(t.size), 4)
     middle = [speed[q].mean() for q in quarters[1:3]]
-    assert middle[1] >= 1.25 * middle[0]  # measured 1.41x: it rises with the music
+    assert middle[1] >= 1.3 * middle[0]  # measured 1.57x: it rises with the music
     even_middle = [even[q].mean() for q in quarters[1:3]]
     assert even_middle[1] == pytest.approx(even_middle[0], rel=1e-3)  # flat music: the even pace
     # the same path: same mean speed, same start and end on the beats, at rest there

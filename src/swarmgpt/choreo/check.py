@@ -166,6 +166,7 @@ def choose(options: Sequence[Option], kinds: dict[str, str], goal: Goal, before:
             runs only on the few offered).
     """
     pool = [o for o in options if o.primitive not in goal.avoid]
+    repeats: list[Option] = []
     if allowed:
         pool = [o for o in pool if o.primitive in allowed] or pool
     if want:
@@ -173,7 +174,7 @@ def choose(options: Sequence[Option], kinds: dict[str, str], goal: Goal, before:
         pool = [o for o in wanted if o.primitive not in recent] or wanted or pool
     else:
         fresh = [o for o in pool if o.primitive not in recent]
-        pool = fresh or pool
+        repeats, pool = pool, fresh or pool
     if not pool:
         pool = [o for o in options if kinds[o.primitive] == "hold"] or list(options)
 
@@ -191,6 +192,11 @@ def choose(options: Sequence[Option], kinds: dict[str, str], goal: Goal, before:
         return _miss(goal, o, before, v_max) + 0.05 * end + 2.0 * crowded
 
     good = [o for o in pool if fits(o)]
+    if not good and not want:
+        # Variety gives way to the goal: after a formation that leaves little room to move,
+        # the loud part after it repeated a recent motion rather than stand in a shape at
+        # less than half its target speed.
+        good = [o for o in repeats if fits(o)]
     if before is None:
         by_speed = sorted(good, key=lambda o: _miss(goal, o, None, v_max))
         close = [o for o in by_speed if _miss(goal, o, None, v_max) <= math.log(TRACK)]

@@ -4,7 +4,7 @@ The choreographer uses both where the person's words say nothing: the song's lev
 absolute loudness, onset density) sets how fast the show flies on the whole, a fast loud song
 livelier than a slow quiet one; each stretch's loudness *relative to the song's mean* sets how
 much faster or slower than that it flies. The relative term is a ratio of RMS amplitudes
-(:func:`loudness_pace`): a part 6 dB louder than another is twice as fast, whatever the song's
+(:func:`loudness_pace`): a part 4.5 dB louder than another is about twice as fast, whatever the song's
 quietest or loudest moment (a min-max scale put a verse 4.5 dB under its chorus at 0.8 of the
 range behind a very quiet intro, and it flew as fast as the chorus). The same ratio, beat by
 beat, sets the pace within an action (:func:`swarmgpt.motion.timeline.plan_actions`).
@@ -27,9 +27,10 @@ BUSY_ONSETS_PER_S = 4.0
 #: The song's level: tempo sets songs apart most; a song's own loudness contrast is not in it
 #: (it sets the parts apart, see :func:`loudness_pace`) and counts as its middle, 0.5.
 WEIGHTS = {"relative_loudness": 0.5, "loudness": 0.1, "onsets": 0.1, "tempo": 0.3}
-#: Speed goes as the RMS amplitude relative to the song's mean to this power: 1 doubles the
-#: speed for 6 dB (a part 4.5 dB louder flies 1.7x as fast).
-PACE_EXPONENT = 1.0
+#: Speed goes as the RMS amplitude relative to the song's mean to this power: a part 4.5 dB
+#: louder flies 1.96x as fast (1.0 gave 1.68x, and the option grid's steps of up to 15 %
+#: then blurred differences of a dB or two between stretches of a song).
+PACE_EXPONENT = 1.3
 #: The pace of a stretch stays within [1 / MAX_PACE, MAX_PACE] of the song's (a near-silent
 #: break would otherwise stop the show, a lone hit spike it).
 MAX_PACE = 4.0
