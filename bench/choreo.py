@@ -21,9 +21,11 @@ both revisions):
   circling <= 0.7x, spread >= +20 %, amplitude >= +20 %, variety +1 primitive, and opposites)
   with the parts the words do not name unchanged; refinement time.
 * ``scale``: design time at 10 and 200 drones on the demo song.
+* ``render``: validating and rendering one fixed show on the demo song at 10 and 200 drones,
+  the revisions interleaved (best of 3 each): what the pace that follows the loudness costs.
 
     nice -n 10 .venv/bin/python bench/choreo.py [--baseline 3d12026] [--per-family 3] [--named 6]
-        [--families faster,higher] [--parts music,refine]
+        [--families faster,higher] [--parts music,refine,render]
 
 Design rows also say where the time goes: ``model_seconds`` (the model's answers), ``answers``
 (how many it gave: one per part unless corrected) and the rest (options, validation, rendering).
@@ -241,6 +243,35 @@ def refinement_rows(rev: Revision, path: Path, phrases: dict[str, list[str]]) ->
     return rows
 
 
+#: The ``render`` row's show: one primitive per 16 beats of the demo song, all drones.
+RENDER_SHOW = [("rotate", 0, 16, {"angle_deg": 90}), ("spiral", 16, 32, {"turns": 0.5}),
+               ("zig_zag", 32, 48, {"steps": 2, "offset_m": 0.6}), ("helix", 48, 64, {"turns": 0.5, "rise_m": 0.5}),
+               ("rotate", 64, 80, {"angle_deg": 180}), ("form_circle", 80, 96, {"height_m": 1.5}),
+               ("spiral", 96, 112, {"turns": 0.5}), ("move_z", 112, 126, {"dz_m": -0.3})]
+
+
+def render_rows(revisions: list[Revision], path: Path, sizes: list[int], repeats: int = 3) -> dict:
+    """Seconds to validate and to render :data:`RENDER_SHOW` per revision and swarm size, the
+    revisions taking turns in every repeat (best of ``repeats``)."""
+    data = {"actions": [{"primitive": p, "drones": "all", "start_beat": a, "end_beat": b, "params": params}
+                        for p, a, b, params in RENDER_SHOW]}
+    out: dict = {}
+    for n in sizes:
+        setups = {rev.name: (rev, rev.analyse(path), rev.config(n)) for rev in revisions}
+        best = {name: {"validate_seconds": float("inf"), "render_seconds": float("inf")} for name in setups}
+        for _ in range(repeats):
+            for name, (rev, analysis, config) in setups.items():
+                started = time.perf_counter()
+                choreography = rev.pkg.motion.parse_choreography(data, analysis, config)
+                validated = time.perf_counter()
+                rev.render(choreography, analysis, config)
+                done = time.perf_counter()
+                best[name]["validate_seconds"] = min(best[name]["validate_seconds"], validated - started)
+                best[name]["render_seconds"] = min(best[name]["render_seconds"], done - validated)
+        out[str(n)] = {name: {k: round(v, 3) for k, v in row.items()} for name, row in best.items()}
+    return out
+
+
 def held_out(family: str, count: int) -> list:
     data = json.loads((ROOT / "tests" / "data" / "paraphrases.json").read_text())
     every = data["held_out_every"]
@@ -271,7 +302,7 @@ def main() -> None:
     parser.add_argument("--named-song", default="sections_126")
     parser.add_argument("--scale", type=lambda t: [int(v) for v in t.split(",") if v], default=[10, 200],
                         help="swarm sizes for the design-time row")
-    parser.add_argument("--parts", default="music,calm_explosive,demo,named,refine,scale",
+    parser.add_argument("--parts", default="music,calm_explosive,demo,named,refine,scale,render",
                         help="which rows to run")
     args = parser.parse_args()
     unknown = sorted(set(args.families) - set(FAMILIES))
@@ -322,6 +353,9 @@ def main() -> None:
                 print(json.dumps({rev.name: {"design_seconds_at": {n: round(seconds, 1)}}}), flush=True)
         row["seconds"] = round(time.perf_counter() - started, 1)
         out["revisions"][rev.name] = row
+    if "render" in wanted:
+        out["render"] = render_rows(revisions, paths["demo"], args.scale)
+        print(json.dumps({"render": out["render"]}), flush=True)
     print(json.dumps(out, indent=1))
 
 
