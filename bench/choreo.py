@@ -3,11 +3,10 @@ Today's code and a baseline revision side by side in one process, on real audio,
 embedded model (SmolLM2-135M) unless ``OPENAI_BASE_URL`` names another.
 
 Songs: the demo song and songs rendered here through fluidsynth from tests/songs.py
-(``dance_128`` lively, ``ballad_72`` slow, ``sections_126`` with a loud chorus, ``crescendo_120``
-swelling 24 dB inside one long section, ``bridge_112`` with a bridge 5 dB under the band on
-either side). Every figure is
-measured on the rendered reference with :mod:`swarmgpt.choreo.measures` (the same measures for
-both revisions):
+(``dance_128`` lively, ``ballad_72`` slow, ``sections_126`` with a loud chorus,
+``crescendo_120`` swelling 24 dB inside one long section, ``bridge_112`` with a bridge 5 dB
+under the band on either side). Every figure is measured on the rendered reference with
+:mod:`swarmgpt.choreo.measures` (the same measures for both revisions):
 
 * ``music``: neutral prompt per song: mean speed, Spearman rank correlation of speed against
   loudness over the song's sixths (and over its parts: sections, long ones cut at 32 beats),
@@ -17,9 +16,10 @@ both revisions):
 * ``named``: held-out paraphrases naming a motion and a part, as first designs: share with the
   motion in the named part.
 * ``refine``: held-out paraphrases per intent family, each a refinement of one neutral design:
-  share that moved the asked measure as far as asked (speed >= +15 %, height >= +0.2 m,
-  circling <= 0.7x, spread >= +20 %, amplitude >= +20 %, variety +1 primitive, and opposites)
-  with the parts the words do not name unchanged; refinement time.
+  share that moved the asked measure (over the design's parts, one per action) as far as
+  asked (speed >= +15 %, height >= +0.2 m, circling <= 0.7x, spread >= +20 %, amplitude
+  >= +20 %, variety +1 primitive, and opposites) with the parts the words do not name
+  unchanged; refinement time.
 * ``scale``: design time at 10 and 200 drones on the demo song.
 * ``render``: validating and rendering one fixed show on the demo song at 10 and 200 drones,
   the revisions interleaved (best of 3 each): what the pace that follows the loudness costs.
@@ -55,7 +55,7 @@ from swarmgpt import choreo, music  # noqa: E402
 from swarmgpt.choreo import check  # noqa: E402
 from swarmgpt.choreo.brief import make_brief, read_request  # noqa: E402
 from swarmgpt.choreo.measures import measure_reference, primitives_in, rank_correlation, same_motion, sixth_edges, sixths  # noqa: E402
-from swarmgpt.choreo.parts import plan_parts  # noqa: E402
+from swarmgpt.choreo.parts import parts_of_actions, plan_parts  # noqa: E402
 from swarmgpt.music.energy import mean_dbfs  # noqa: E402
 
 NEUTRAL = "Design a drone show that fits this music."
@@ -201,8 +201,14 @@ def named_row(rev: Revision, path: Path, item: list) -> dict:
 def refinement_rows(rev: Revision, path: Path, phrases: dict[str, list[str]]) -> list[dict]:
     analysis, config = rev.analyse(path), rev.config(10)
     base, _ = rev.design(analysis, config, NEUTRAL)
-    spans = spans_of(analysis)
-    labels = [p.label for p in plan_parts(analysis)]
+    # The parts the designer refines (one per action of the design), so that a measure that
+    # depends on its window (amplitude: the largest distance from where the window starts) is
+    # read over the same windows as the designer's asked -> got; over the song's sections a
+    # formation change inside one counted as a large motion, and every "smaller" that the
+    # designer made 40 % smaller part by part read as 3 % larger.
+    parts = parts_of_actions(analysis, base.choreography.actions) or plan_parts(analysis)
+    spans = [(p.start_beat, p.end_beat) for p in parts]
+    labels = [p.label for p in parts]
     loud = np.array([mean_dbfs(analysis.beat_dbfs[a:b + 1]) for a, b in spans])
     weights = np.array([analysis.beat_times[b] - analysis.beat_times[a] for a, b in spans])
     before_ref = rev.render(base.choreography, analysis, config)
