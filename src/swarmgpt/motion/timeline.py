@@ -145,9 +145,9 @@ def ease_inverse(s: np.ndarray) -> np.ndarray:
 def evenly_paced(path: Path, progress: Callable[[np.ndarray], np.ndarray] = even_progress) -> Path:
     """The same path flown at an even pace: a primitive's eased local time t is replaced by
     the t' where its ease reaches ``progress`` (t' = D·ease⁻¹(P(t / D)), by default
-    :func:`even_progress`; :func:`loudness_progress` for a pace that follows the music), so an eased
-    motion moves at a steady speed through the middle of its action instead of peaking in a
-    bell at 1.9x its mean. The drones visit the same points in the same order (the room and
+    :func:`even_progress`; :func:`loudness_progress` for a pace that follows the music), so
+    an eased motion moves at a steady speed through the middle of its action instead of
+    peaking in a bell at 1.9x its mean. The drones visit the same points in the same order (the room and
     every drone's distance travelled, hence its mean speed, are unchanged; the whole group is
     retimed together), start and end at rest on the action's beats, and peak at about 1.25x
     their mean speed: the speed over a part follows its music evenly, not only at its middle.
@@ -169,12 +169,10 @@ def keeps_its_own_time(primitive: Any) -> bool:
     return any(p.unit.endswith("/s") for p in primitive.params)
 
 
-def paced(primitive: Any, path: Path,
-          progress: Callable[[np.ndarray], np.ndarray] = even_progress) -> Path:
-    """A primitive's planned path :func:`evenly_paced` along ``progress``, unless it
-    :func:`keeps_its_own_time` (then the path itself); the limits are not checked (see
-    :func:`flown_path`)."""
-    return path if keeps_its_own_time(primitive) else evenly_paced(path, progress)
+def paced(primitive: Any, path: Path) -> Path:
+    """A primitive's planned path :func:`evenly_paced`, unless it :func:`keeps_its_own_time`
+    (then the path itself); the limits are not checked (see :func:`flown_path`)."""
+    return path if keeps_its_own_time(primitive) else evenly_paced(path)
 
 
 def _keeps_limits(path: Path, config: SwarmConfig) -> bool:
@@ -207,8 +205,11 @@ def flown_path(primitive: Any, start: np.ndarray, duration: float, params: Mappi
     path = primitive.plan(start, duration, params, config, drones)
     if keeps_its_own_time(primitive):
         return path
-    laws = ([progress] if progress is not None else []) + [even_progress]
-    return next((flown for flown in (evenly_paced(path, law) for law in laws) if _keeps_limits(flown, config)), path)
+    for law in ([progress] if progress is not None else []) + [even_progress]:
+        flown = evenly_paced(path, law)
+        if _keeps_limits(flown, config):
+            return flown
+    return path
 
 
 def action_drones(action: Action, n_drones: int) -> np.ndarray:
