@@ -249,11 +249,16 @@ def refinement_rows(rev: Revision, path: Path, phrases: dict[str, list[str]]) ->
     return rows
 
 
-#: The ``render`` row's show: one primitive per 16 beats of the demo song, all drones.
-RENDER_SHOW = [("rotate", 0, 16, {"angle_deg": 90}), ("spiral", 16, 32, {"turns": 0.5}),
-               ("zig_zag", 32, 48, {"steps": 2, "offset_m": 0.6}), ("helix", 48, 64, {"turns": 0.5, "rise_m": 0.5}),
-               ("rotate", 64, 80, {"angle_deg": 180}), ("form_circle", 80, 96, {"height_m": 1.5}),
-               ("spiral", 96, 112, {"turns": 0.5}), ("move_z", 112, 126, {"dz_m": -0.3})]
+#: The ``render`` row's show: one primitive per 16 beats of the demo song, all drones, small
+#: enough to fly at 200 drones (after bench/motion.py's show).
+RENDER_SHOW = [("form_layers", 0, 16, {"layers": 2, "layer_height_m": 0.9, "height_m": 0.6}),
+               ("rotate", 16, 32, {"angle_deg": 45}),
+               ("wave", 32, 48, {"mu1": 2, "mu2": 1, "amplitude_m": 0.4, "speed_m_s": 0.6}),
+               ("form_cone", 48, 64, {"layer_height_m": 0.2, "height_m": 0.4}),
+               ("twister", 64, 80, {"spin_deg_s": 5, "layer_spacing_m": 0.05}),
+               ("spiral", 80, 96, {"turns": 0.1, "radius_factor": 1.02}),
+               ("zig_zag", 96, 112, {"steps": 4, "offset_m": 0.2, "height_offset_m": 0.2}),
+               ("form_grid", 112, 126, {"height_m": 1.2})]
 
 
 def render_rows(revisions: list[Revision], path: Path, sizes: list[int], repeats: int = 3) -> dict:
