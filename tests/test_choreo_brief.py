@@ -220,3 +220,14 @@ def test_a_first_design_is_offered_only_options_near_its_target_speed():
     offered, _ = choose(options + [option("helix", 0.9 * target)], {**kinds, "helix": "motion"}, goal, None,
                         1.73, (), ("wave",))
     assert [o.primitive for o in offered][0] == "helix"  # a fresh one that fits comes first
+
+
+def test_a_neutral_design_flies_its_parts_in_the_order_of_their_loudness(four):
+    loudness = [-26.0, -21.5, -17.0, -23.5]
+    song = sectioned(120, loudness)
+    result = design(song, four, "Design a drone show that fits this music.", FirstChoiceBackend())
+    speeds = [p["measures"]["mean_speed"] for p in result.brief["parts"]]
+    assert [p["beats"] for p in result.brief["parts"]] == ["0-16", "16-32", "32-48", "48-63"]
+    assert np.argsort(speeds).tolist() == np.argsort(loudness).tolist(), speeds
+    # 4.5 dB apart (beats 0-16 and 16-32, 16-32 and 32-48): about 1.96x as fast
+    assert 1.5 <= speeds[1] / speeds[0] <= 2.6 and 1.5 <= speeds[2] / speeds[1] <= 2.6, speeds
