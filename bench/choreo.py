@@ -10,7 +10,8 @@ under the band on either side). Every figure is measured on the rendered referen
 
 * ``music``: neutral prompt per song: mean speed, Spearman rank correlation of speed against
   loudness over the song's sixths (and over its parts: sections, long ones cut at 32 beats),
-  design time; ``lively_vs_slow`` speed ratio.
+  design time; ``lively_vs_slow`` speed ratio; with ``--music-seeds`` the correlations of
+  designs with other seeds too.
 * ``calm_explosive``: "calm opening, explosive chorus" on the demo song: chorus / opening speed.
 * ``demo``: the demo prompt: primitives and speeds in the chorus.
 * ``named``: held-out paraphrases naming a motion and a part, as first designs: share with the
@@ -135,7 +136,19 @@ def timing(result, seconds: float) -> dict:
             "other_seconds": round(seconds - model, 1), "answers": len(result.attempts)}
 
 
-def music_row(rev: Revision, name: str, path: Path, n: int = 10) -> dict:
+def seed_correlations(rev: Revision, analysis, config, seeds: list[int]) -> list[dict]:
+    """The two sixths correlations (whole song, beats' span) of a neutral design per seed."""
+    out = []
+    for seed in seeds:
+        result, _ = rev.design(analysis, config, NEUTRAL, seed=seed)
+        reference = rev.render(result.choreography, analysis, config)
+        *_, whole = sixth_correlation(reference, analysis, 0.0, analysis.duration)
+        *_, beats = sixth_correlation(reference, analysis, float(analysis.beat_times[0]), float(analysis.beat_times[-1]))
+        out.append({"seed": seed, "whole_song": round(whole, 3), "beats_span": round(beats, 3)})
+    return out
+
+
+def music_row(rev: Revision, name: str, path: Path, n: int = 10, seeds: list[int] = ()) -> dict:
     analysis, config = rev.analyse(path), rev.config(n)
     result, seconds = rev.design(analysis, config, NEUTRAL)
     reference = rev.render(result.choreography, analysis, config)
@@ -155,7 +168,8 @@ def music_row(rev: Revision, name: str, path: Path, n: int = 10) -> dict:
             "speed_loudness_rank_correlation": round(correlation, 3),
             "speed_loudness_rank_correlation_whole_song": round(whole_song, 3),
             "part_speed_loudness_rank_correlation": round(rank_correlation(part_speeds, part_loud), 3),
-            "primitives": [a.primitive for a in result.choreography.actions]}
+            "primitives": [a.primitive for a in result.choreography.actions],
+            **({"other_seeds": seed_correlations(rev, analysis, config, list(seeds))} if seeds else {})}
 
 
 def scoped_speeds(rev: Revision, path: Path, prompt: str) -> dict:
@@ -309,6 +323,8 @@ def main() -> None:
     parser.add_argument("--families", type=lambda t: [f for f in t.split(",") if f], default=list(FAMILIES),
                         help=f"refinement families to run, comma-separated (default all: {','.join(FAMILIES)})")
     parser.add_argument("--named", type=int, default=6, help="held-out named-motion phrases")
+    parser.add_argument("--music-seeds", type=lambda t: [int(v) for v in t.split(",") if v], default=[],
+                        help="more design seeds for the music rows' correlations, comma-separated (the row's own is 0)")
     parser.add_argument("--refine-song", default="dance_128")
     parser.add_argument("--named-song", default="sections_126")
     parser.add_argument("--scale", type=lambda t: [int(v) for v in t.split(",") if v], default=[10, 200],
@@ -330,7 +346,7 @@ def main() -> None:
         row: dict = {}
         started = time.perf_counter()
         if "music" in wanted:
-            row["music"] = [music_row(rev, name, path) for name, path in paths.items()]
+            row["music"] = [music_row(rev, name, path, seeds=args.music_seeds) for name, path in paths.items()]
             by = {r["song"]: r for r in row["music"]}
             row["lively_vs_slow"] = round(by["dance_128"]["mean_speed"] / max(by["ballad_72"]["mean_speed"], 1e-6), 2)
             print(json.dumps({rev.name: {"music": row["music"], "lively_vs_slow": row["lively_vs_slow"]}}), flush=True)
