@@ -3,13 +3,15 @@ Today's code and a baseline revision side by side in one process, on real audio,
 embedded model (SmolLM2-135M) unless ``OPENAI_BASE_URL`` names another.
 
 Songs: the demo song and songs rendered here through fluidsynth from tests/songs.py
-(``dance_128`` lively, ``ballad_72`` slow, ``sections_126`` with a loud chorus). Every figure is
-measured on the rendered reference with :mod:`swarmgpt.choreo.measures` (the same measures for
-both revisions):
+(``dance_128`` lively, ``ballad_72`` slow, ``sections_126`` with a loud chorus,
+``crescendo_120`` swelling 24 dB inside one long section, ``bridge_112`` with a bridge 5 dB
+under the band on either side). Every figure is measured on the rendered reference with
+:mod:`swarmgpt.choreo.measures` (the same measures for both revisions):
 
 * ``music``: neutral prompt per song: mean speed, Spearman rank correlation of speed against
   loudness over the song's sixths (and over its parts: sections, long ones cut at 32 beats),
-  design time; ``lively_vs_slow`` speed ratio.
+  design time; ``lively_vs_slow`` speed ratio; with ``--music-seeds`` the correlations of
+  designs with other seeds too.
 * ``calm_explosive``: "calm opening, explosive chorus" on the demo song: chorus / opening speed.
 * ``demo``: the demo prompt: primitives and speeds in the chorus.
 * ``named``: held-out paraphrases naming a motion and a part, as first designs: share with the
@@ -20,9 +22,11 @@ both revisions):
   with the parts the words do not name unchanged, over the parts the brief reports on; the same
   over the song's sections beside it (``success_on_sections``); refinement time.
 * ``scale``: design time at 10 and 200 drones on the demo song.
+* ``render``: validating and rendering one fixed show on the demo song at 10 and 200 drones,
+  the revisions interleaved (best of 3 each): what the pace that follows the loudness costs.
 
     nice -n 10 .venv/bin/python bench/choreo.py [--baseline 3d12026] [--per-family 3] [--named 6]
-        [--families faster,higher] [--parts music,refine]
+        [--families faster,higher] [--parts music,refine,render]
 
 Design rows also say where the time goes: ``model_seconds`` (the model's answers), ``answers``
 (how many it gave: one per part unless corrected) and the rest (options, validation, rendering).
@@ -99,7 +103,7 @@ def songs() -> dict[str, Path]:
     from songs import get_song
 
     out = {"demo": music.demo_song_path()}
-    for name in ("dance_128", "ballad_72", "sections_126"):
+    for name in ("dance_128", "ballad_72", "sections_126", "crescendo_120", "bridge_112"):
         out[name] = get_song(name).path
     return out
 
@@ -132,7 +136,19 @@ def timing(result, seconds: float) -> dict:
             "other_seconds": round(seconds - model, 1), "answers": len(result.attempts)}
 
 
-def music_row(rev: Revision, name: str, path: Path, n: int = 10) -> dict:
+def seed_correlations(rev: Revision, analysis, config, seeds: list[int]) -> list[dict]:
+    """The two sixths correlations (whole song, beats' span) of a neutral design per seed."""
+    out = []
+    for seed in seeds:
+        result, _ = rev.design(analysis, config, NEUTRAL, seed=seed)
+        reference = rev.render(result.choreography, analysis, config)
+        *_, whole = sixth_correlation(reference, analysis, 0.0, analysis.duration)
+        *_, beats = sixth_correlation(reference, analysis, float(analysis.beat_times[0]), float(analysis.beat_times[-1]))
+        out.append({"seed": seed, "whole_song": round(whole, 3), "beats_span": round(beats, 3)})
+    return out
+
+
+def music_row(rev: Revision, name: str, path: Path, n: int = 10, seeds: list[int] = ()) -> dict:
     analysis, config = rev.analyse(path), rev.config(n)
     result, seconds = rev.design(analysis, config, NEUTRAL)
     reference = rev.render(result.choreography, analysis, config)
@@ -152,7 +168,8 @@ def music_row(rev: Revision, name: str, path: Path, n: int = 10) -> dict:
             "speed_loudness_rank_correlation": round(correlation, 3),
             "speed_loudness_rank_correlation_whole_song": round(whole_song, 3),
             "part_speed_loudness_rank_correlation": round(rank_correlation(part_speeds, part_loud), 3),
-            "primitives": [a.primitive for a in result.choreography.actions]}
+            "primitives": [a.primitive for a in result.choreography.actions],
+            **({"other_seeds": seed_correlations(rev, analysis, config, list(seeds))} if seeds else {})}
 
 
 def scoped_speeds(rev: Revision, path: Path, prompt: str) -> dict:
@@ -261,6 +278,40 @@ def refinement_rows(rev: Revision, path: Path, phrases: dict[str, list[str]]) ->
     return rows
 
 
+#: The ``render`` row's show: one primitive per 16 beats of the demo song, all drones, small
+#: enough to fly at 200 drones (after bench/motion.py's show).
+RENDER_SHOW = [("form_layers", 0, 16, {"layers": 2, "layer_height_m": 0.9, "height_m": 0.6}),
+               ("rotate", 16, 32, {"angle_deg": 45}),
+               ("wave", 32, 48, {"mu1": 2, "mu2": 1, "amplitude_m": 0.4, "speed_m_s": 0.6}),
+               ("form_cone", 48, 64, {"layer_height_m": 0.2, "height_m": 0.4}),
+               ("twister", 64, 80, {"spin_deg_s": 5, "layer_spacing_m": 0.05}),
+               ("spiral", 80, 96, {"turns": 0.1, "radius_factor": 1.02}),
+               ("zig_zag", 96, 112, {"steps": 4, "offset_m": 0.2, "height_offset_m": 0.2}),
+               ("form_grid", 112, 126, {"height_m": 1.2})]
+
+
+def render_rows(revisions: list[Revision], path: Path, sizes: list[int], repeats: int = 3) -> dict:
+    """Seconds to validate and to render :data:`RENDER_SHOW` per revision and swarm size, the
+    revisions taking turns in every repeat (best of ``repeats``)."""
+    data = {"actions": [{"primitive": p, "drones": "all", "start_beat": a, "end_beat": b, "params": params}
+                        for p, a, b, params in RENDER_SHOW]}
+    out: dict = {}
+    for n in sizes:
+        setups = {rev.name: (rev, rev.analyse(path), rev.config(n)) for rev in revisions}
+        best = {name: {"validate_seconds": float("inf"), "render_seconds": float("inf")} for name in setups}
+        for _ in range(repeats):
+            for name, (rev, analysis, config) in setups.items():
+                started = time.perf_counter()
+                choreography = rev.pkg.motion.parse_choreography(data, analysis, config)
+                validated = time.perf_counter()
+                rev.render(choreography, analysis, config)
+                done = time.perf_counter()
+                best[name]["validate_seconds"] = min(best[name]["validate_seconds"], validated - started)
+                best[name]["render_seconds"] = min(best[name]["render_seconds"], done - validated)
+        out[str(n)] = {name: {k: round(v, 3) for k, v in row.items()} for name, row in best.items()}
+    return out
+
+
 def held_out(family: str, count: int) -> list:
     data = json.loads((ROOT / "tests" / "data" / "paraphrases.json").read_text())
     every = data["held_out_every"]
@@ -289,11 +340,13 @@ def main() -> None:
     parser.add_argument("--families", type=lambda t: [f for f in t.split(",") if f], default=list(FAMILIES),
                         help=f"refinement families to run, comma-separated (default all: {','.join(FAMILIES)})")
     parser.add_argument("--named", type=int, default=6, help="held-out named-motion phrases")
+    parser.add_argument("--music-seeds", type=lambda t: [int(v) for v in t.split(",") if v], default=[],
+                        help="more design seeds for the music rows' correlations, comma-separated (the row's own is 0)")
     parser.add_argument("--refine-song", default="dance_128")
     parser.add_argument("--named-song", default="sections_126")
     parser.add_argument("--scale", type=lambda t: [int(v) for v in t.split(",") if v], default=[10, 200],
                         help="swarm sizes for the design-time row")
-    parser.add_argument("--parts", default="music,calm_explosive,demo,named,refine,scale",
+    parser.add_argument("--parts", default="music,calm_explosive,demo,named,refine,scale,render",
                         help="which rows to run")
     args = parser.parse_args()
     unknown = sorted(set(args.families) - set(FAMILIES))
@@ -310,7 +363,7 @@ def main() -> None:
         row: dict = {}
         started = time.perf_counter()
         if "music" in wanted:
-            row["music"] = [music_row(rev, name, path) for name, path in paths.items()]
+            row["music"] = [music_row(rev, name, path, seeds=args.music_seeds) for name, path in paths.items()]
             by = {r["song"]: r for r in row["music"]}
             row["lively_vs_slow"] = round(by["dance_128"]["mean_speed"] / max(by["ballad_72"]["mean_speed"], 1e-6), 2)
             print(json.dumps({rev.name: {"music": row["music"], "lively_vs_slow": row["lively_vs_slow"]}}), flush=True)
@@ -344,6 +397,9 @@ def main() -> None:
                 print(json.dumps({rev.name: {"design_seconds_at": {n: round(seconds, 1)}}}), flush=True)
         row["seconds"] = round(time.perf_counter() - started, 1)
         out["revisions"][rev.name] = row
+    if "render" in wanted:
+        out["render"] = render_rows(revisions, paths["demo"], args.scale)
+        print(json.dumps({"render": out["render"]}), flush=True)
     print(json.dumps(out, indent=1))
 
 

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from swarmgpt.choreo import design, refine
-from swarmgpt.choreo.brief import holds, make_brief, read_request, resolve_scope, ScopeSpec
+from swarmgpt.choreo.brief import holds, make_brief, music_energy, read_request, resolve_scope, ScopeSpec, target_speed
 from swarmgpt.choreo.measures import measure, measure_reference, rank_correlation
 from swarmgpt.config import config_from_dict, load_config
 from swarmgpt.motion import REGISTRY, render
-from swarmgpt.music.energy import span_energy
+from swarmgpt.music.energy import PACE_EXPONENT
 from swarmgpt.music.types import Section, analysis_from_beats
 
 from choreo_backends import FirstChoiceBackend
@@ -124,11 +124,21 @@ def test_measures_tell_turning_from_climbing():
 
 
 def test_music_energy_follows_loudness_and_tempo():
-    quiet_loud = span_energy(sectioned(120, [-28, -12]), [(0, 16), (16, 31)])
-    assert quiet_loud[1] > quiet_loud[0] + 0.3
-    slow = span_energy(sectioned(70, [-24, -24]), [(0, 16), (16, 31)])
-    fast = span_energy(sectioned(140, [-12, -12]), [(0, 16), (16, 31)])
+    spans = [(0, 16), (16, 32)]
+    # a part 4.5 dB louder flies faster as a power of its larger RMS amplitude: 1.96x
+    ratio = 10 ** (PACE_EXPONENT * 4.5 / 20)
+    assert 1.5 <= ratio <= 2.0
+    quiet_loud = music_energy(sectioned(120, [-24.0, -19.5]), spans, 1.73)
+    speeds = [target_speed(e, 1.73) for e in quiet_loud]
+    assert speeds[1] / speeds[0] == pytest.approx(ratio, rel=0.02)
+    # a very quiet intro does not lift the parts after it (the old min-max scale did)
+    intro = music_energy(sectioned(120, [-32.0, -24.0, -19.5]), [(0, 16), (16, 32), (32, 47)], 1.73)
+    speeds = [target_speed(e, 1.73) for e in intro]
+    assert speeds[2] / speeds[1] == pytest.approx(ratio, rel=0.02) and speeds[0] < speeds[1] / 2
+    slow = music_energy(sectioned(70, [-24, -24]), spans, 1.73)
+    fast = music_energy(sectioned(140, [-12, -12]), spans, 1.73)
     assert fast.mean() > slow.mean() + 0.3
+    assert target_speed(fast.mean(), 1.73) >= 2 * target_speed(slow.mean(), 1.73)
 
 
 @pytest.fixture(scope="module")
@@ -206,6 +216,25 @@ def test_a_first_design_is_offered_only_options_near_its_target_speed():
     # fewer than two primitives near the target: the two nearest, whatever their distance
     offered, fits = choose(options[3:], kinds, goal, None, 1.73, (), ())
     assert fits and [o.primitive for o in offered] == ["zig_zag", "wave"]
+    # only a recent primitive is fast enough: variety gives way to the music's energy
+    options = [option("form_layers", 0.4 * target), option("wave", 0.85 * target), option("rotate", 0.3 * target)]
+    kinds = {"form_layers": "formation", "wave": "motion", "rotate": "motion"}
+    offered, fits = choose(options, kinds, goal, None, 1.73, (), ("wave",))
+    assert fits and [o.primitive for o in offered] == ["wave"]
+    offered, _ = choose(options + [option("helix", 0.9 * target)], {**kinds, "helix": "motion"}, goal, None,
+                        1.73, (), ("wave",))
+    assert [o.primitive for o in offered][0] == "helix"  # a fresh one that fits comes first
+
+
+def test_a_neutral_design_flies_its_parts_in_the_order_of_their_loudness(four):
+    loudness = [-26.0, -21.5, -17.0, -23.5]
+    song = sectioned(120, loudness)
+    result = design(song, four, "Design a drone show that fits this music.", FirstChoiceBackend())
+    speeds = [p["measures"]["mean_speed"] for p in result.brief["parts"]]
+    assert [p["beats"] for p in result.brief["parts"]] == ["0-16", "16-32", "32-48", "48-63"]
+    assert np.argsort(speeds).tolist() == np.argsort(loudness).tolist(), speeds
+    # 4.5 dB apart (beats 0-16 and 16-32, 16-32 and 32-48): about 1.96x as fast
+    assert 1.5 <= speeds[1] / speeds[0] <= 2.6 and 1.5 <= speeds[2] / speeds[1] <= 2.6, speeds
 
 
 LATER = json.loads((Path(__file__).parent / "data" / "paraphrases_written_later.json").read_text())
