@@ -10,7 +10,9 @@ happened yet.
 
 A solve that does not converge is retried with fallbacks (1 waypoint equalities softened into the
 cost, 2 the reference slowed to half speed, 3 hold position); the best attempt is kept and
-flagged. Every fallback iterates from the best plan of the attempt before it (which has already
+flagged. A solve as asked (level 0) whose enforced waypoint is provably out of reach from the
+drone's state under the speed limit (:func:`swarmgpt.safety.solver.waypoints_out_of_reach`) is
+not attempted: it could only spend its iterations failing. Every fallback iterates from the best plan of the attempt before it (which has already
 worked its way around the neighbours: it converges in far fewer iterations than from the old
 plan) and returns its best iterate, counting from the drone's previous plan, so a fallback (which
 has no waypoint equalities) returns the previous plan, which every neighbour planned around,
@@ -38,7 +40,8 @@ from swarmgpt.errors import ConfigError
 from swarmgpt.motion.types import Reference
 from swarmgpt.safety.flown import dense_from_knots, interpolation_weights
 from swarmgpt.safety.problem import HorizonData, SolverSettings, build_horizon, solver_settings
-from swarmgpt.safety.solver import DroneProblem, SolveResult, knots_of_plan, plan_violation, solve
+from swarmgpt.safety.solver import (DroneProblem, SolveResult, knots_of_plan, plan_violation, solve,
+                                    waypoints_out_of_reach)
 from swarmgpt.safety.types import SafetyInputError, Trajectories
 
 #: Dense output: at least this rate, and a whole number of samples per control step.
@@ -192,7 +195,19 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
     def keeps_limits(result: SolveResult):
         return jnp.all(plan_violation(data, problem, settings, result.zeta)[1:] <= 1.0)
 
-    first = _attempt(data, settings, problem, slow, 0)
+    def as_asked(_):
+        first = _attempt(data, settings, problem, slow, 0)
+        return first, keeps_limits(first)
+
+    def skipped(_):
+        # Level 0 cannot converge: it is no attempt at all (level 1 always replaces it and
+        # starts from the previous plan).
+        return SolveResult(zeta=problem.warm, knots=knots_of_plan(data, problem, problem.warm),
+                           iterations=jnp.asarray(0), converged=jnp.asarray(False),
+                           score=jnp.asarray(jnp.inf), residuals=jnp.full(6, jnp.inf)), jnp.asarray(False)
+
+    reachable = ~jnp.any(waypoints_out_of_reach(data, problem, settings))
+    first, first_ok = jax.lax.cond(reachable, as_asked, skipped, None)
 
     def not_done(carry):
         best, ok, level, _, _ = carry
@@ -208,7 +223,7 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
         return best, ok | trial_ok, level, jnp.where(take, level, used), spent + trial.iterations
 
     best, ok, _, used, spent = jax.lax.while_loop(
-        not_done, next_level, (first, keeps_limits(first), jnp.asarray(0), jnp.asarray(0), first.iterations))
+        not_done, next_level, (first, first_ok, jnp.asarray(0), jnp.asarray(0), first.iterations))
 
     def previous_if_better(best: SolveResult):
         kept = plan_violation(data, problem, settings, problem.warm)

@@ -240,6 +240,9 @@ class HorizonData(NamedTuple):
     shift (11, 11): coefficients of τ ↦ p_ref(τ + dt) (the warm start).
     pin_next (3, 11): p_ref, ṗ_ref, p̈_ref at τ = dt (the next step's pinned values).
     models_A (3, 2, 2), models_B (3, 2, 2): per-axis closed-loop model.
+    reach_speed (3, K+1, R), reach_offset (3, K+1, K+1): every knot position as a function of the
+        speed rows, per axis: p_k(η) = reach_offset[k] · p(0) + reach_speed[k] · v(η), with p(0)
+        the knots at η = 0 and v(η) = rows_vel · p(η) (see :func:`speed_row_representation`).
     """
 
     P_eta: np.ndarray
@@ -265,6 +268,37 @@ class HorizonData(NamedTuple):
     pin_next: np.ndarray
     models_A: np.ndarray
     models_B: np.ndarray
+    reach_speed: np.ndarray
+    reach_offset: np.ndarray
+
+
+def speed_row_representation(P_eta: np.ndarray, rows_vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Knot positions of one axis written through its speed rows, for the reach bound.
+
+    The speed rows G = rows_vel · P_eta (R, n) have full column rank, so every knot's η-part
+    P_eta[k] is exactly a combination c_k · G (c_k = P_eta[k] G⁺). Hence for every η
+
+        p_k(η) = p_k(0) + c_k · (v(η) − v(0)),
+
+    and a plan whose speed rows keep ‖v‖ ≤ v̄ puts a waypoint w · p inside the interval
+    w · (p(0) − C v(0)) ± v̄ ‖w C‖₁ on this axis: a sound necessary condition for reaching it
+    (:func:`swarmgpt.safety.solver.waypoints_out_of_reach`).
+
+    Args:
+        P_eta: knot positions as a map from η, shape (K+1, n).
+        rows_vel: flown velocity at the constraint rows, shape (R, K+1).
+
+    Returns:
+        C (K+1, R) and the offset map I − C · rows_vel (K+1, K+1).
+
+    Raises:
+        AssertionError: the speed rows do not determine η (the bound would not hold).
+    """
+    G = rows_vel @ P_eta
+    C = P_eta @ np.linalg.pinv(G)
+    if not np.allclose(C @ G, P_eta, atol=1e-9 * max(1.0, float(np.abs(P_eta).max()))):
+        raise AssertionError("speed rows do not have full column rank: no reach bound")
+    return C, np.eye(P_eta.shape[0]) - C @ rows_vel
 
 
 def family_operators(horizon: int, dt: float, subsamples: int = 1) -> dict[str, np.ndarray]:
@@ -341,6 +375,7 @@ def build_horizon(settings: SolverSettings) -> HorizonData:
     basis = bernstein_matrix(DEGREE, fit_times, duration, 0)
     shift = np.linalg.solve(basis, bernstein_matrix(DEGREE, fit_times + dt, duration, 0))
     pin_next = np.stack([bernstein_matrix(DEGREE, np.array([dt]), duration, d)[0] for d in range(N_PINNED)])
+    reach = [speed_row_representation(P, ops["velocity"]) for P in P_eta]
     return HorizonData(
         P_eta=np.stack(P_eta), P_pin=np.stack(P_pin), P_x0=np.stack(P_x0), null=null,
         pin_inverse=pin_inverse, hessian=np.stack(hessians), S_fixed=np.stack(S_fixed),
@@ -353,4 +388,5 @@ def build_horizon(settings: SolverSettings) -> HorizonData:
         committed_acc=ops["acceleration"][committed],
         shift=shift, pin_next=pin_next,
         models_A=np.stack([m.A for m in models]), models_B=np.stack([m.B for m in models]),
+        reach_speed=np.stack([C for C, _ in reach]), reach_offset=np.stack([D for _, D in reach]),
     )

@@ -204,6 +204,25 @@ def knot_offset(data: HorizonData, problem: DroneProblem) -> jax.Array:
             + jnp.einsum("akx,ax->ak", data.P_x0, problem.x0))
 
 
+def waypoints_out_of_reach(data: HorizonData, problem: DroneProblem, settings: SolverSettings) -> jax.Array:
+    """Which enforced waypoints no converged solve can meet, per axis: shape (3, W), bool.
+
+    A converged plan keeps every speed row within v_max + tol_speed (its residual) and every
+    enforced waypoint within tol_waypoint per axis. Written through its speed rows
+    (:func:`swarmgpt.safety.problem.speed_row_representation`), the flown position at a
+    waypoint then lies within ``spread`` of ``centre`` on each axis, whatever the plan; a target
+    outside that interval (by more than the tolerance) cannot be met, so the attempt that
+    enforces it can only fail. Sound, not sharp: the room, acceleration and neighbours are
+    ignored, so a waypoint reported reachable may still be missed.
+    """
+    offset = knot_offset(data, problem)
+    centre = jnp.einsum("wk,akj,aj->aw", problem.wp_rows, data.reach_offset, offset)
+    spread = jnp.sum(jnp.abs(jnp.einsum("wk,akr->awr", problem.wp_rows, data.reach_speed)), axis=-1)
+    reach = (settings.v_max + settings.tol_speed) * spread + settings.tol_waypoint
+    # The relative slack covers rounding in the bound itself, never a reachable target.
+    return (jnp.abs(problem.wp_target - centre) > reach * (1 + 1e-6) + 1e-9) & problem.wp_mask[None, :]
+
+
 def _tolerances(settings: SolverSettings) -> jax.Array:
     return jnp.array([settings.tol_waypoint, settings.tol_box, settings.tol_speed,
                       settings.tol_accel, settings.tol_accel, settings.tol_collision])

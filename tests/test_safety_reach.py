@@ -1,0 +1,102 @@
+"""The reach bound that lets the filter skip a solve as asked that cannot converge: it must never
+skip one that could (sound), and it must catch the beats a drone plainly cannot make."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import swarmgpt.safety  # noqa: F401  (enables float64 in JAX)
+from swarmgpt.config import SwarmConfig, arena_for
+from swarmgpt.safety.flown import interpolation_weights
+from swarmgpt.safety.problem import DEGREE, HorizonData, build_horizon, solver_settings
+from swarmgpt.safety.solver import DroneProblem, solve, waypoints_out_of_reach
+
+# A room large enough that only the speed limit (not the walls) decides what is reachable.
+_CORNERS = np.array([[0.0, 0.0, 5.0], [40.0, 40.0, 10.0], [-40.0, -40.0, 0.0]])
+
+
+def _setup():
+    settings = solver_settings(SwarmConfig(positions=_CORNERS, arena=arena_for(_CORNERS)))
+    # Enough iterations that a reachable beat converges: the bound is judged against them.
+    settings = dataclasses.replace(settings, max_iterations=3000)
+    data = HorizonData(*(jnp.asarray(a) for a in build_horizon(settings)))
+    return settings, data
+
+
+def _problem(settings, position, velocity, beat_s, target):
+    """A drone at ``position`` flying at ``velocity`` (its previous plan: keep going), with one
+    enforced waypoint ``target`` at ``beat_s`` from now and no neighbours."""
+    K, W, dt = settings.horizon, settings.max_waypoints, settings.dt
+    rows = np.zeros((W, K + 1))
+    rows[0] = interpolation_weights(np.array([beat_s]), dt, K + 1)[0]
+    targets = np.zeros((3, W))
+    targets[:, 0] = target
+    # A straight line has Bernstein coefficients on the line, evenly spaced.
+    warm = position[:, None] + velocity[:, None] * np.linspace(0.0, (K - 1) * dt, DEGREE + 1)[None]
+    return DroneProblem(
+        x0=jnp.asarray(np.stack([position, velocity], 1)),
+        pin=jnp.asarray(np.stack([position, velocity, np.zeros(3)], 1)),
+        track=jnp.asarray(np.repeat(np.asarray(target)[:, None], K, 1)), wp_rows=jnp.asarray(rows),
+        wp_target=jnp.asarray(targets), wp_mask=jnp.asarray(np.arange(W) == 0), wp_soft=jnp.zeros(W),
+        nb_knots=jnp.zeros((1, 3, K + 1)), nb_mask=jnp.asarray([False]), warm=jnp.asarray(warm))
+
+
+def test_no_waypoint_a_solve_can_meet_is_called_out_of_reach():
+    """Random drones (position, speed up to 1.5 m/s, beat 0.26 … 6 s ahead, target up to twice
+    the distance the speed limit allows): every solve that converges was called reachable, and
+    the bound still catches most of those that cannot."""
+    settings, data = _setup()
+    solve_jit = jax.jit(lambda problem: solve(data, problem, settings))
+    out_jit = jax.jit(lambda problem: waypoints_out_of_reach(data, problem, settings))
+    rng = np.random.default_rng(7)
+    converged, out = [], []
+    for _ in range(60):
+        position = np.array([0.0, 0.0, 5.0]) + rng.uniform(-1.0, 1.0, 3)
+        velocity = rng.normal(size=3)
+        velocity *= rng.uniform(0.0, 1.5) / np.linalg.norm(velocity)
+        beat = rng.uniform(2.05 * settings.dt, (settings.horizon - 2) * settings.dt)
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        target = (position + velocity * beat * rng.uniform(0.0, 1.0)
+                  + direction * rng.uniform(0.0, 2.0) * settings.v_max * beat)
+        problem = _problem(settings, position, velocity, beat, target)
+        converged.append(bool(solve_jit(problem).converged))
+        out.append(bool(jnp.any(out_jit(problem))))
+    converged, out = np.array(converged), np.array(out)
+    assert not np.any(converged & out), "a waypoint that a solve met was called out of reach"
+    assert converged.sum() >= 10 and out.sum() >= 10
+    assert out.sum() >= 0.6 * (~converged).sum()
+
+
+def test_a_beat_beyond_the_speed_limit_is_out_of_reach_and_a_near_one_is_not():
+    settings, data = _setup()
+    here, still = np.array([0.0, 0.0, 5.0]), np.zeros(3)
+    far = _problem(settings, here, still, 3.0, here + [settings.v_max * 3.0 + 0.2, 0.0, 0.0])
+    assert np.asarray(waypoints_out_of_reach(data, far, settings))[:, 0].tolist() == [True, False, False]
+    near = _problem(settings, here, still, 3.0, here + [1.0, 0.5, 0.0])
+    assert not np.any(np.asarray(waypoints_out_of_reach(data, near, settings)))
+    assert bool(solve(data, near, settings).converged)
+    # Momentum counts: flying away at 1.5 m/s, a beat 1 m behind in 1 s cannot be made.
+    fleeing = _problem(settings, here, np.array([1.5, 0.0, 0.0]), 1.0, here - [1.0, 0.0, 0.0])
+    assert bool(np.asarray(waypoints_out_of_reach(data, fleeing, settings))[0, 0])
+    # A slot that is not enforced is never out of reach.
+    unmasked = far._replace(wp_mask=jnp.zeros(settings.max_waypoints, bool))
+    assert not np.any(np.asarray(waypoints_out_of_reach(data, unmasked, settings)))
+
+
+def test_the_filter_spends_no_iterations_on_a_beat_out_of_reach():
+    """Level 0 would spend every iteration failing; with the beat out of reach the fallbacks start
+    at once, and what they commit is what they would have committed after it."""
+    from swarmgpt.safety.filter import _solve_with_fallbacks
+
+    settings, data = _setup()
+    settings = dataclasses.replace(settings, max_iterations=200)
+    here = np.array([0.0, 0.0, 5.0])
+    far = _problem(settings, here, np.zeros(3), 3.0, here + [settings.v_max * 3.0 + 0.2, 0.0, 0.0])
+    result, level, spent = _solve_with_fallbacks(data, settings, far, far.track)
+    assert int(level) == 1 and bool(result.converged)
+    assert int(spent) < settings.max_iterations
+    asked = solve(data, far, settings)
+    assert int(asked.iterations) == settings.max_iterations and not bool(asked.converged)
