@@ -43,25 +43,42 @@ def _problem(settings, position, velocity, beat_s, target):
         nb_knots=jnp.zeros((1, 3, K + 1)), nb_mask=jnp.asarray([False]), warm=jnp.asarray(warm))
 
 
+def _second_beat(settings, problem, beat_s, target):
+    """``problem`` with a second enforced waypoint ``target`` at ``beat_s``."""
+    rows, targets = np.array(problem.wp_rows), np.array(problem.wp_target)
+    rows[1] = interpolation_weights(np.array([beat_s]), settings.dt, settings.horizon + 1)[0]
+    targets[:, 1] = target
+    return problem._replace(wp_rows=jnp.asarray(rows), wp_target=jnp.asarray(targets),
+                            wp_mask=jnp.asarray(np.arange(settings.max_waypoints) < 2))
+
+
+def _random_direction(rng):
+    direction = rng.normal(size=3)
+    return direction / np.linalg.norm(direction)
+
+
 def test_no_waypoint_a_solve_can_meet_is_called_out_of_reach():
     """Random drones (position, speed up to 1.5 m/s, beat 0.26 … 6 s ahead, target up to twice
-    the distance the speed limit allows): every solve that converges was called reachable, and
-    the bound still catches most of those that cannot."""
+    the distance the speed limit allows, half of them with a second beat 0.3 … 2 s later, as far
+    again): every solve that converges was called reachable, and the bound still catches most of
+    those that cannot."""
     settings, data = _setup()
     solve_jit = jax.jit(lambda problem: solve(data, problem, settings))
     out_jit = jax.jit(lambda problem: waypoints_out_of_reach(data, problem, settings))
     rng = np.random.default_rng(7)
     converged, out = [], []
-    for _ in range(60):
+    for _ in range(80):
         position = np.array([0.0, 0.0, 5.0]) + rng.uniform(-1.0, 1.0, 3)
         velocity = rng.normal(size=3)
         velocity *= rng.uniform(0.0, 1.5) / np.linalg.norm(velocity)
         beat = rng.uniform(2.05 * settings.dt, (settings.horizon - 2) * settings.dt)
-        direction = rng.normal(size=3)
-        direction /= np.linalg.norm(direction)
         target = (position + velocity * beat * rng.uniform(0.0, 1.0)
-                  + direction * rng.uniform(0.0, 2.0) * settings.v_max * beat)
+                  + _random_direction(rng) * rng.uniform(0.0, 2.0) * settings.v_max * beat)
         problem = _problem(settings, position, velocity, beat, target)
+        gap = rng.uniform(0.3, 2.0)
+        if rng.uniform() < 0.5 and beat + gap <= (settings.horizon - 2) * settings.dt:
+            problem = _second_beat(settings, problem, beat + gap,
+                                   target + _random_direction(rng) * rng.uniform(0.0, 2.0) * settings.v_max * gap)
         converged.append(bool(solve_jit(problem).converged))
         out.append(bool(jnp.any(out_jit(problem))))
     converged, out = np.array(converged), np.array(out)
@@ -74,13 +91,19 @@ def test_a_beat_beyond_the_speed_limit_is_out_of_reach_and_a_near_one_is_not():
     settings, data = _setup()
     here, still = np.array([0.0, 0.0, 5.0]), np.zeros(3)
     far = _problem(settings, here, still, 3.0, here + [settings.v_max * 3.0 + 0.2, 0.0, 0.0])
-    assert np.asarray(waypoints_out_of_reach(data, far, settings))[:, 0].tolist() == [True, False, False]
+    assert np.asarray(waypoints_out_of_reach(data, far, settings)).tolist() == [True] + [False] * 5
+    # Two beats each within reach from here, but too far apart for the time between them.
+    both = _second_beat(settings, _problem(settings, here, still, 3.0, here + [1.0, 0.0, 0.0]), 3.5,
+                        here - [1.0, 0.0, 0.0])
+    out = np.asarray(waypoints_out_of_reach(data, both, settings))
+    assert out.tolist() == [False, False, False, True, False, False]
+    assert not bool(solve(data, both, settings).converged)
     near = _problem(settings, here, still, 3.0, here + [1.0, 0.5, 0.0])
     assert not np.any(np.asarray(waypoints_out_of_reach(data, near, settings)))
     assert bool(solve(data, near, settings).converged)
     # Momentum counts: flying away at 1.5 m/s, a beat 1 m behind in 1 s cannot be made.
     fleeing = _problem(settings, here, np.array([1.5, 0.0, 0.0]), 1.0, here - [1.0, 0.0, 0.0])
-    assert bool(np.asarray(waypoints_out_of_reach(data, fleeing, settings))[0, 0])
+    assert bool(np.asarray(waypoints_out_of_reach(data, fleeing, settings))[0])
     # A slot that is not enforced is never out of reach.
     unmasked = far._replace(wp_mask=jnp.zeros(settings.max_waypoints, bool))
     assert not np.any(np.asarray(waypoints_out_of_reach(data, unmasked, settings)))

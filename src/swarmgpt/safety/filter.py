@@ -169,7 +169,7 @@ def select_neighbours(plans: jax.Array, track: jax.Array,
 
 
 def _attempt(data: HorizonData, settings: SolverSettings, problem: DroneProblem, slow, level,
-             start=None) -> SolveResult:
+             start=None, iterations=None) -> SolveResult:
     """Solve at a fallback level: 0 as asked, 1 waypoint equalities softened into the cost,
     2 the reference at half speed with a gentler pull to the waypoints, 3 hold the current
     position (no waypoints).
@@ -180,7 +180,8 @@ def _attempt(data: HorizonData, settings: SolverSettings, problem: DroneProblem,
     track = jnp.where(level == 2, slow, jnp.where(level == FALLBACK_HOLD, hold, problem.track))
     pull = jnp.where(level == 1, 1.0, jnp.where(level == 2, SLOW_WAYPOINT_PULL, 0.0))
     return solve(data, problem._replace(wp_mask=problem.wp_mask & (level == 0),
-                                        wp_soft=problem.wp_mask * pull, track=track), settings, start)
+                                        wp_soft=problem.wp_mask * pull, track=track), settings, start,
+                 iterations)
 
 
 def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
@@ -216,7 +217,10 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
     def next_level(carry):
         best, ok, level, used, spent = carry
         level = level + 1
-        trial = _attempt(data, settings, problem, slow, level, best.zeta)
+        # A skipped level 0 leaves its iterations to level 1: the drone's budget per step is
+        # the same, and a starved level 1 may need them to find a plan that keeps the limits.
+        budget = jnp.where(reachable | (level > 1), 1, 2) * settings.max_iterations
+        trial = _attempt(data, settings, problem, slow, level, best.zeta, budget)
         trial_ok = keeps_limits(trial)
         take = jnp.where(trial_ok == ok, trial.converged | (trial.score < best.score), trial_ok)
         best = jax.tree_util.tree_map(lambda a, b: jnp.where(take, a, b), trial, best)

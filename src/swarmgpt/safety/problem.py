@@ -26,6 +26,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+import scipy.optimize
 
 from swarmgpt.config import GRAVITY, SwarmConfig
 from swarmgpt.safety.bernstein import bernstein_matrix
@@ -275,13 +276,16 @@ class HorizonData(NamedTuple):
 def speed_row_representation(P_eta: np.ndarray, rows_vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Knot positions of one axis written through its speed rows, for the reach bound.
 
-    The speed rows G = rows_vel · P_eta (R, n) have full column rank, so every knot's η-part
-    P_eta[k] is exactly a combination c_k · G (c_k = P_eta[k] G⁺). Hence for every η
+    The speed rows G = rows_vel · P_eta (R, n) have full column rank, so the η-part of every
+    step between knots, P_eta[k+1] − P_eta[k], is exactly a combination d_k · G of them; each
+    d_k is the one of least ‖d_k‖₁ (a small linear programme: it puts its weight on the speed
+    rows of that step, about dt in all). With c_k = d_0 + … + d_{k−1}, for every η
 
         p_k(η) = p_k(0) + c_k · (v(η) − v(0)),
 
-    and a plan whose speed rows keep ‖v‖ ≤ v̄ puts a waypoint w · p inside the interval
-    w · (p(0) − C v(0)) ± v̄ ‖w C‖₁ on this axis: a sound necessary condition for reaching it
+    so a plan whose speed rows keep ‖v‖ ≤ v̄ puts a waypoint w · p (or the way w · p between
+    two waypoints) inside w · (p(0) − C v(0)) ± v̄ ‖w C‖₁ on this axis, about v̄ times the time
+    it has: a sound necessary condition for reaching it
     (:func:`swarmgpt.safety.solver.waypoints_out_of_reach`).
 
     Args:
@@ -292,13 +296,36 @@ def speed_row_representation(P_eta: np.ndarray, rows_vel: np.ndarray) -> tuple[n
         C (K+1, R) and the offset map I − C · rows_vel (K+1, K+1).
 
     Raises:
-        AssertionError: the speed rows do not determine η (the bound would not hold).
+        AssertionError: the speed rows do not determine η (no such bound), or the programme failed.
     """
     G = rows_vel @ P_eta
-    C = P_eta @ np.linalg.pinv(G)
-    if not np.allclose(C @ G, P_eta, atol=1e-9 * max(1.0, float(np.abs(P_eta).max()))):
+    G_inverse = np.linalg.pinv(G)
+    scale = max(1.0, float(np.abs(P_eta).max()))
+    if not np.allclose(G_inverse @ G, np.eye(G.shape[1]), atol=1e-9):
         raise AssertionError("speed rows do not have full column rank: no reach bound")
+    R = G.shape[0]
+    steps = []
+    for delta in np.diff(P_eta, axis=0):
+        # d = d⁺ − d⁻ with d⁺, d⁻ ≥ 0: minimise Σ d⁺ + d⁻ subject to d G = delta.
+        lp = scipy.optimize.linprog(np.ones(2 * R), A_eq=np.hstack([G.T, -G.T]), b_eq=delta,
+                                    bounds=(0, None), method="highs")
+        if lp.status != 0:
+            raise AssertionError(f"reach bound: {lp.message}")
+        d = lp.x[:R] - lp.x[R:]
+        # The programme meets the equality to its own tolerance; the bound needs it exactly.
+        steps.append(d + (delta - d @ G) @ G_inverse)
+    C = np.concatenate([np.zeros((1, R)), np.cumsum(steps, axis=0)])
+    if not np.allclose(C @ G, P_eta - P_eta[0], atol=1e-12 * scale):
+        raise AssertionError("reach bound: the representation is not exact")
     return C, np.eye(P_eta.shape[0]) - C @ rows_vel
+
+
+@functools.lru_cache(maxsize=32)
+def _speed_row_representation_of(P_eta: bytes, rows_vel: bytes, n_knots: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`speed_row_representation` of arrays given as float64 bytes, made once per horizon
+    and axis model (its linear programmes take ~0.1 s)."""
+    return speed_row_representation(np.frombuffer(P_eta).reshape(n_knots, -1),
+                                    np.frombuffer(rows_vel).reshape(-1, n_knots))
 
 
 def family_operators(horizon: int, dt: float, subsamples: int = 1) -> dict[str, np.ndarray]:
@@ -375,7 +402,9 @@ def build_horizon(settings: SolverSettings) -> HorizonData:
     basis = bernstein_matrix(DEGREE, fit_times, duration, 0)
     shift = np.linalg.solve(basis, bernstein_matrix(DEGREE, fit_times + dt, duration, 0))
     pin_next = np.stack([bernstein_matrix(DEGREE, np.array([dt]), duration, d)[0] for d in range(N_PINNED)])
-    reach = [speed_row_representation(P, ops["velocity"]) for P in P_eta]
+    reach = [_speed_row_representation_of(np.ascontiguousarray(P, dtype=float).tobytes(),
+                                          np.ascontiguousarray(ops["velocity"], dtype=float).tobytes(), K + 1)
+             for P in P_eta]
     return HorizonData(
         P_eta=np.stack(P_eta), P_pin=np.stack(P_pin), P_x0=np.stack(P_x0), null=null,
         pin_inverse=pin_inverse, hessian=np.stack(hessians), S_fixed=np.stack(S_fixed),

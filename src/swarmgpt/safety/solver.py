@@ -23,6 +23,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from swarmgpt.config import GRAVITY
 from swarmgpt.safety.problem import HorizonData, SolverSettings
@@ -204,23 +205,48 @@ def knot_offset(data: HorizonData, problem: DroneProblem) -> jax.Array:
             + jnp.einsum("akx,ax->ak", data.P_x0, problem.x0))
 
 
+def waypoint_combinations(n_slots: int) -> np.ndarray:
+    """The waypoint combinations the reach bound checks, shape (P, W): each slot alone, then the
+    difference of every pair of slots (the way between two beats), P = W + W(W − 1)/2."""
+    rows = [np.eye(n_slots)[w] for w in range(n_slots)]
+    rows += [np.eye(n_slots)[b] - np.eye(n_slots)[a] for a in range(n_slots) for b in range(a + 1, n_slots)]
+    return np.array(rows)
+
+
 def waypoints_out_of_reach(data: HorizonData, problem: DroneProblem, settings: SolverSettings) -> jax.Array:
-    """Which enforced waypoints no converged solve can meet, per axis: shape (3, W), bool.
+    """Which combinations of enforced waypoints (:func:`waypoint_combinations`) no converged solve
+    can meet: shape (P,), bool.
 
     A converged plan keeps every speed row within v_max + tol_speed (its residual) and every
     enforced waypoint within tol_waypoint per axis. Written through its speed rows
     (:func:`swarmgpt.safety.problem.speed_row_representation`), the flown position at a
-    waypoint then lies within ``spread`` of ``centre`` on each axis, whatever the plan; a target
-    outside that interval (by more than the tolerance) cannot be met, so the attempt that
-    enforces it can only fail. Sound, not sharp: the room, acceleration and neighbours are
-    ignored, so a waypoint reported reachable may still be missed.
+    waypoint, and the way between two waypoints, then lie within a known distance of a centre
+    (per axis, and as a vector) whatever the plan: a target (a beat, or the step from one beat to
+    the next) farther than that, by more than the tolerances, cannot be met, so the attempt that enforces it can only
+    fail. Sound, not sharp: the room, acceleration and neighbours are ignored, so a waypoint
+    reported reachable may still be missed.
     """
+    combos = jnp.asarray(waypoint_combinations(problem.wp_mask.shape[0]))
     offset = knot_offset(data, problem)
-    centre = jnp.einsum("wk,akj,aj->aw", problem.wp_rows, data.reach_offset, offset)
-    spread = jnp.sum(jnp.abs(jnp.einsum("wk,akr->awr", problem.wp_rows, data.reach_speed)), axis=-1)
-    reach = (settings.v_max + settings.tol_speed) * spread + settings.tol_waypoint
-    # The relative slack covers rounding in the bound itself, never a reachable target.
-    return (jnp.abs(problem.wp_target - centre) > reach * (1 + 1e-6) + 1e-9) & problem.wp_mask[None, :]
+    centre = jnp.einsum("pw,wk,akj,aj->ap", combos, problem.wp_rows, data.reach_offset, offset)
+    weights = jnp.abs(jnp.einsum("pw,wk,akr->apr", combos, problem.wp_rows, data.reach_speed))  # (3, P, R)
+    speed = settings.v_max + settings.tol_speed
+    tolerance = settings.tol_waypoint * jnp.sum(jnp.abs(combos), axis=1)  # per axis, (P,)
+    gap = jnp.abs(problem.wp_target @ combos.T - centre)  # (3, P)
+    # Per axis, each speed row's component is within the bound; as a vector, the whole speed row
+    # is (the bound on the distance: the largest of an entry's three axis weights times the row's
+    # speed). The vector test is up to √3 sharper for a beat off the axes.
+    per_axis = jnp.any(_beyond(gap, speed * jnp.sum(weights, axis=-1) + tolerance), axis=0)
+    as_vector = _beyond(jnp.linalg.norm(gap, axis=0),
+                        speed * jnp.sum(jnp.max(weights, axis=0), axis=-1) + np.sqrt(3.0) * tolerance)
+    enforced = jnp.all(problem.wp_mask[None, :] | (combos == 0), axis=1)
+    return (per_axis | as_vector) & enforced
+
+
+def _beyond(distance, reach):
+    """distance > reach, with a relative slack for rounding in the bound itself (never a
+    reachable target)."""
+    return distance > reach * (1 + 1e-6) + 1e-9
 
 
 def _tolerances(settings: SolverSettings) -> jax.Array:
@@ -353,15 +379,17 @@ def am_iteration(data: HorizonData, problem: DroneProblem, settings: SolverSetti
 
 
 def solve(data: HorizonData, problem: DroneProblem, settings: SolverSettings,
-          start: jax.Array | None = None) -> SolveResult:
+          start: jax.Array | None = None, iterations: jax.Array | int | None = None) -> SolveResult:
     """Solve one drone's horizon problem; returns the best iterate found, the shifted previous
     plan if none beats it. Iterates start from ``start`` (3, 11) (default that plan): a fallback
-    starts where the attempt before it got to, which is nearer its answer than the old plan."""
+    starts where the attempt before it got to, which is nearer its answer than the old plan.
+    At most ``iterations`` iterations (default ``settings.max_iterations``; may be traced)."""
     ctx = prepare(data, problem, settings)
+    limit = settings.max_iterations if iterations is None else iterations
 
     def keep_going(it: Iterate):
         settled = (it.score <= 1.0) & (it.step <= settings.tol_step)
-        return ~settled & (it.iteration < settings.max_iterations)
+        return ~settled & (it.iteration < limit)
 
     final = jax.lax.while_loop(keep_going, lambda it: am_iteration(data, problem, settings, ctx, it),
                                initial_iterate(data, problem, settings, ctx, start))
