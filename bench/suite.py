@@ -20,7 +20,7 @@ share of solves on a fallback (and of those where the drone kept its previous pl
 attempt kept every limit where it was about to be flown), the filter's wall time (after a compile run of the same swarm
 size and settings) and ms per drone per control step. The certificate is today's for both.
 
-    python bench/suite.py                                # everything, baseline 3d12026
+    python bench/suite.py                                # everything, baseline 494b356
     python bench/suite.py --scenes cross8 mirror64 --envelopes default
     python bench/suite.py --sizes 10 50 --baseline none  # today's code only, no 200-drone scenes
 """
@@ -211,7 +211,7 @@ def main(argv: list[str] | None = None) -> None:
                         help="largest swarm size run is the largest given")
     parser.add_argument("--seeds", type=int, nargs="*", default=[0, 1, 2], help="random-plan seeds")
     parser.add_argument("--envelopes", nargs="*", default=list(ENVELOPES), choices=list(ENVELOPES))
-    parser.add_argument("--baseline", default="3d12026", help="git revision to compare with, or 'none'")
+    parser.add_argument("--baseline", default="494b356", help="git revision to compare with, or 'none'")
     args = parser.parse_args(argv)
     codes = [Code("today", swarmgpt)]
     if args.baseline != "none":

@@ -123,3 +123,16 @@ def test_the_filter_spends_no_iterations_on_a_beat_out_of_reach():
     assert int(spent) < settings.max_iterations
     asked = solve(data, far, settings)
     assert int(asked.iterations) == settings.max_iterations and not bool(asked.converged)
+
+
+def test_a_horizon_too_short_for_the_bound_skips_nothing():
+    """With horizon 8 the speed rows (9, of rank < 8) do not determine the plan: no bound, so
+    even a beat 30 m away is left to the solver, as before the bound existed."""
+    config = SwarmConfig(positions=_CORNERS, arena=arena_for(_CORNERS)).with_filter(horizon=8)
+    settings = solver_settings(config)
+    data = HorizonData(*(jnp.asarray(a) for a in build_horizon(settings)))
+    assert not bool(data.reach_bounded)
+    here = np.array([0.0, 0.0, 5.0])
+    far = _problem(settings, here, np.zeros(3), 4 * settings.dt, here + [30.0, 0.0, 0.0])
+    assert not np.any(np.asarray(waypoints_out_of_reach(data, far, settings)))
+    assert bool(_setup()[1].reach_bounded)

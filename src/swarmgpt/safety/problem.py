@@ -241,6 +241,8 @@ class HorizonData(NamedTuple):
     shift (11, 11): coefficients of τ ↦ p_ref(τ + dt) (the warm start).
     pin_next (3, 11): p_ref, ṗ_ref, p̈_ref at τ = dt (the next step's pinned values).
     models_A (3, 2, 2), models_B (3, 2, 2): per-axis closed-loop model.
+    reach_bounded (), bool: the speed rows determine η, so the maps below bound the reach (a
+        horizon too short for that has zeros there and no bound).
     reach_speed (3, K+1, R), reach_offset (3, K+1, K+1): every knot position as a function of the
         speed rows, per axis: p_k(η) = reach_offset[k] · p(0) + reach_speed[k] · v(η), with p(0)
         the knots at η = 0 and v(η) = rows_vel · p(η) (see :func:`speed_row_representation`).
@@ -269,11 +271,12 @@ class HorizonData(NamedTuple):
     pin_next: np.ndarray
     models_A: np.ndarray
     models_B: np.ndarray
+    reach_bounded: np.ndarray
     reach_speed: np.ndarray
     reach_offset: np.ndarray
 
 
-def speed_row_representation(P_eta: np.ndarray, rows_vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def speed_row_representation(P_eta: np.ndarray, rows_vel: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """Knot positions of one axis written through its speed rows, for the reach bound.
 
     The speed rows G = rows_vel · P_eta (R, n) have full column rank, so the η-part of every
@@ -293,16 +296,18 @@ def speed_row_representation(P_eta: np.ndarray, rows_vel: np.ndarray) -> tuple[n
         rows_vel: flown velocity at the constraint rows, shape (R, K+1).
 
     Returns:
-        C (K+1, R) and the offset map I − C · rows_vel (K+1, K+1).
+        C (K+1, R) and the offset map I − C · rows_vel (K+1, K+1), or None when the speed rows
+        do not determine η (a short horizon has fewer rows than directions): then nothing bounds
+        the reach.
 
     Raises:
-        AssertionError: the speed rows do not determine η (no such bound), or the programme failed.
+        AssertionError: the programme failed.
     """
     G = rows_vel @ P_eta
     G_inverse = np.linalg.pinv(G)
     scale = max(1.0, float(np.abs(P_eta).max()))
     if not np.allclose(G_inverse @ G, np.eye(G.shape[1]), atol=1e-9):
-        raise AssertionError("speed rows do not have full column rank: no reach bound")
+        return None
     R = G.shape[0]
     steps = []
     for delta in np.diff(P_eta, axis=0):
@@ -321,7 +326,7 @@ def speed_row_representation(P_eta: np.ndarray, rows_vel: np.ndarray) -> tuple[n
 
 
 @functools.lru_cache(maxsize=32)
-def _speed_row_representation_of(P_eta: bytes, rows_vel: bytes, n_knots: int) -> tuple[np.ndarray, np.ndarray]:
+def _speed_row_representation_of(P_eta: bytes, rows_vel: bytes, n_knots: int) -> tuple[np.ndarray, np.ndarray] | None:
     """:func:`speed_row_representation` of arrays given as float64 bytes, made once per horizon
     and axis model (its linear programmes take ~0.1 s)."""
     return speed_row_representation(np.frombuffer(P_eta).reshape(n_knots, -1),
@@ -417,5 +422,7 @@ def build_horizon(settings: SolverSettings) -> HorizonData:
         committed_acc=ops["acceleration"][committed],
         shift=shift, pin_next=pin_next,
         models_A=np.stack([m.A for m in models]), models_B=np.stack([m.B for m in models]),
-        reach_speed=np.stack([C for C, _ in reach]), reach_offset=np.stack([D for _, D in reach]),
+        reach_bounded=np.asarray(all(r is not None for r in reach)),
+        reach_speed=np.stack([np.zeros((K + 1, ops["velocity"].shape[0])) if r is None else r[0] for r in reach]),
+        reach_offset=np.stack([np.zeros((K + 1, K + 1)) if r is None else r[1] for r in reach]),
     )

@@ -240,7 +240,7 @@ def waypoints_out_of_reach(data: HorizonData, problem: DroneProblem, settings: S
     as_vector = _beyond(jnp.linalg.norm(gap, axis=0),
                         speed * jnp.sum(jnp.max(weights, axis=0), axis=-1) + np.sqrt(3.0) * tolerance)
     enforced = jnp.all(problem.wp_mask[None, :] | (combos == 0), axis=1)
-    return (per_axis | as_vector) & enforced
+    return (per_axis | as_vector) & enforced & data.reach_bounded
 
 
 def _beyond(distance, reach):
