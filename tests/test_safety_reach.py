@@ -109,20 +109,24 @@ def test_a_beat_beyond_the_speed_limit_is_out_of_reach_and_a_near_one_is_not():
     assert not np.any(np.asarray(waypoints_out_of_reach(data, unmasked, settings)))
 
 
-def test_the_filter_spends_no_iterations_on_a_beat_out_of_reach():
-    """Level 0 would spend every iteration failing; with the beat out of reach the fallbacks start
-    at once, and what they commit is what they would have committed after it."""
-    from swarmgpt.safety.filter import _solve_with_fallbacks
+def test_the_filter_cuts_a_solve_short_whose_beat_is_out_of_reach():
+    """Level 0 would spend every iteration failing; with the beat out of reach it only seeds
+    level 1 (SEED_ITERATIONS), which converges."""
+    from swarmgpt.safety.filter import SEED_ITERATIONS, _solve_with_fallbacks
 
     settings, data = _setup()
-    settings = dataclasses.replace(settings, max_iterations=200)
+    settings = dataclasses.replace(settings, max_iterations=400)
     here = np.array([0.0, 0.0, 5.0])
     far = _problem(settings, here, np.zeros(3), 3.0, here + [settings.v_max * 3.0 + 0.2, 0.0, 0.0])
     result, level, spent = _solve_with_fallbacks(data, settings, far, far.track)
     assert int(level) == 1 and bool(result.converged)
-    assert int(spent) < settings.max_iterations
+    assert SEED_ITERATIONS < int(spent) < settings.max_iterations
     asked = solve(data, far, settings)
     assert int(asked.iterations) == settings.max_iterations and not bool(asked.converged)
+    # A beat in reach gets the whole budget: the same problem, 1 m away.
+    near = far._replace(wp_target=far.wp_target.at[0, 0].set(here[0] + 1.0))
+    result, level, spent = _solve_with_fallbacks(data, settings, near, near.track)
+    assert int(level) == 0 and bool(result.converged)
 
 
 def test_a_horizon_too_short_for_the_bound_skips_nothing():

@@ -10,9 +10,11 @@ happened yet.
 
 A solve that does not converge is retried with fallbacks (1 waypoint equalities softened into the
 cost, 2 the reference slowed to half speed, 3 hold position); the best attempt is kept and
-flagged. A solve as asked (level 0) whose enforced waypoint is provably out of reach from the
-drone's state under the speed limit (:func:`swarmgpt.safety.solver.waypoints_out_of_reach`) is
-not attempted: it could only spend its iterations failing. Every fallback iterates from the best plan of the attempt before it (which has already
+flagged. A solve as asked (level 0) whose enforced waypoints are provably out of reach from the
+drone's state under the speed limit (:func:`swarmgpt.safety.solver.waypoints_out_of_reach`) can
+only spend its iterations failing: it is cut short after ``SEED_ITERATIONS``, enough to seed
+level 1 (starting level 1 from the previous plan instead cost beats: on the 200-drone spin the
+mean beat miss grew from 0.21 m to 0.25 m). Every fallback iterates from the best plan of the attempt before it (which has already
 worked its way around the neighbours: it converges in far fewer iterations than from the old
 plan) and returns its best iterate, counting from the drone's previous plan, so a fallback (which
 has no waypoint equalities) returns the previous plan, which every neighbour planned around,
@@ -49,6 +51,10 @@ MIN_DENSE_RATE_HZ = 100.0
 FALLBACK_HOLD = 3
 #: No attempt kept every limit on its committed rows: the drone keeps its previous plan.
 KEPT_PREVIOUS = 4
+#: Iterations of a solve as asked whose beats are out of reach (it only seeds level 1). On the
+#: 200-drone spin: 20 / 50 / 150 / 600 iterations gave 95.1 / 97.7 / 110.7 / 174.2 iterations
+#: per solve and mean beat misses of 0.219 / 0.220 / 0.215 / 0.210 m.
+SEED_ITERATIONS = 50
 #: Share of the soft-waypoint weight at fallback 2: a pull weak enough to give way to neighbours
 #: where the full pull (fallback 1) finds no feasible plan, strong enough to keep approaching.
 SLOW_WAYPOINT_PULL = 0.1
@@ -196,19 +202,13 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
     def keeps_limits(result: SolveResult):
         return jnp.all(plan_violation(data, problem, settings, result.zeta)[1:] <= 1.0)
 
-    def as_asked(_):
-        first = _attempt(data, settings, problem, slow, 0)
-        return first, keeps_limits(first)
-
-    def skipped(_):
-        # Level 0 cannot converge: it is no attempt at all (level 1 always replaces it and
-        # starts from the previous plan).
-        return SolveResult(zeta=problem.warm, knots=knots_of_plan(data, problem, problem.warm),
-                           iterations=jnp.asarray(0), converged=jnp.asarray(False),
-                           score=jnp.asarray(jnp.inf), residuals=jnp.full(6, jnp.inf)), jnp.asarray(False)
-
+    # A level 0 that provably cannot converge still seeds level 1 (its best iterate, which has
+    # worked its way towards the beats within the limits, is a better start for the pull
+    # than the previous plan), but it is cut short: the seed is good long before it would fail.
     reachable = ~jnp.any(waypoints_out_of_reach(data, problem, settings))
-    first, first_ok = jax.lax.cond(reachable, as_asked, skipped, None)
+    budget = jnp.where(reachable, settings.max_iterations, min(SEED_ITERATIONS, settings.max_iterations))
+    first = _attempt(data, settings, problem, slow, 0, iterations=budget)
+    first_ok = keeps_limits(first)
 
     def not_done(carry):
         best, ok, level, _, _ = carry
@@ -217,10 +217,7 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
     def next_level(carry):
         best, ok, level, used, spent = carry
         level = level + 1
-        # A skipped level 0 leaves its iterations to level 1: the drone's budget per step is
-        # the same, and a starved level 1 may need them to find a plan that keeps the limits.
-        budget = jnp.where(reachable | (level > 1), 1, 2) * settings.max_iterations
-        trial = _attempt(data, settings, problem, slow, level, best.zeta, budget)
+        trial = _attempt(data, settings, problem, slow, level, best.zeta)
         trial_ok = keeps_limits(trial)
         take = jnp.where(trial_ok == ok, trial.converged | (trial.score < best.score), trial_ok)
         best = jax.tree_util.tree_map(lambda a, b: jnp.where(take, a, b), trial, best)
