@@ -14,11 +14,12 @@ flagged. A solve as asked (level 0) whose enforced waypoints are provably out of
 drone's state under the speed limit (:func:`swarmgpt.safety.solver.waypoints_out_of_reach`) can
 only spend its iterations failing: it is cut short after ``SEED_ITERATIONS``, enough to seed
 level 1 (starting level 1 from the previous plan instead cost beats: on the 200-drone spin the
-mean beat miss grew from 0.21 m to 0.25 m). Every fallback iterates from the best plan of the attempt before it (which has already
-worked its way around the neighbours: it converges in far fewer iterations than from the old
-plan) and returns its best iterate, counting from the drone's previous plan, so a fallback (which
-has no waypoint equalities) returns the previous plan, which every neighbour planned around,
-whenever that still meets every flight constraint and nothing better was found.
+mean beat miss grew from 0.21 m to 0.25 m). Every fallback iterates from the best plan of the
+attempt before it (which has already worked its way around the neighbours: it converges in far
+fewer iterations than from the old plan) and returns its best iterate, counting from the
+drone's previous plan, so a fallback (which has no waypoint equalities) returns the previous
+plan, which every neighbour planned around, whenever that still meets every flight constraint
+and nothing better was found.
 No plan is committed that breaks a limit on its committed rows (the first intervals, which the
 next solves can no longer change) when the previous plan keeps them: the drone then keeps its
 previous plan (level 4), late rather than unsafe. The certificate (:func:`swarmgpt.safety.certify`)

@@ -222,9 +222,9 @@ def waypoints_out_of_reach(data: HorizonData, problem: DroneProblem, settings: S
     (:func:`swarmgpt.safety.problem.speed_row_representation`), the flown position at a
     waypoint, and the way between two waypoints, then lie within a known distance of a centre
     (per axis, and as a vector) whatever the plan: a target (a beat, or the step from one beat to
-    the next) farther than that, by more than the tolerances, cannot be met, so the attempt that enforces it can only
-    fail. Sound, not sharp: the room, acceleration and neighbours are ignored, so a waypoint
-    reported reachable may still be missed.
+    the next) farther than that, by more than the tolerances, cannot be met, so the attempt that
+    enforces it can only fail. Sound, not sharp: the room, acceleration and neighbours are
+    ignored, so a waypoint reported reachable may still be missed.
     """
     combos = jnp.asarray(waypoint_combinations(problem.wp_mask.shape[0]))
     offset = knot_offset(data, problem)
