@@ -14,7 +14,8 @@ default one, 0.25 / 0.6 m):
 
 Per scene, envelope and code revision it prints one JSON row: certified (safe to fly and on the
 beat), safe to fly, the violation counts, minimum scaled distance, maximum speed, worst beat
-miss, the worst inter-knot overshoot of speed (dense flown speed above the larger of its two knot
+miss (and the mean and 95th percentile of the flown distance from every enforced beat), the worst
+inter-knot overshoot of speed (dense flown speed above the larger of its two knot
 speeds) and of separation (dense scaled distance below the smaller of its two knot values),
 share of solves on a fallback (and of those where the drone kept its previous plan because no
 attempt kept every limit where it was about to be flown), the filter's wall time (after a compile run of the same swarm
@@ -142,6 +143,16 @@ def inter_knot_overshoot(trajectories: Trajectories, theta: np.ndarray) -> tuple
     return speed_over, worst
 
 
+def beat_misses(trajectories: Trajectories, reference: Reference) -> np.ndarray:
+    """Distance (m) of the flown position from every enforced waypoint at its time, shape (B,)."""
+    misses = []
+    for i in range(reference.n_drones):
+        flown = np.stack([np.interp(reference.waypoint_times, trajectories.t, trajectories.pos[i, :, a])
+                          for a in range(3)], axis=1)
+        misses.append(np.linalg.norm(flown - reference.waypoint_pos[i], axis=1)[reference.waypoint_mask[i]])
+    return np.concatenate(misses)
+
+
 def _convert(value, cls):
     """``value`` (a dataclass of another revision) as ``cls``, field by field."""
     fields = {f.name for f in dataclasses.fields(value)}
@@ -184,6 +195,7 @@ def run(code: Code, name: str, reference: Reference, envelope: str) -> dict:
     report = certify(trajectories, config, reference)
     speed_over, separation_over = inter_knot_overshoot(trajectories, config.theta)
     ref_speed = float(np.linalg.norm(np.diff(reference.pos, axis=1), axis=-1).max() * reference.rate_hz)
+    misses = beat_misses(trajectories, reference)
     return {
         "scene": name, "envelope": envelope, "code": code.label, "n_drones": reference.n_drones,
         "show_s": round(float(reference.duration), 3), "reference_max_speed_mps": round(ref_speed, 3),
@@ -193,6 +205,8 @@ def run(code: Code, name: str, reference: Reference, envelope: str) -> dict:
         "max_speed_mps": round(report.max_speed_mps, 4),
         "max_thrust_mps2": round(report.max_thrust_mps2, 3),
         "max_waypoint_error_m": round(report.max_waypoint_error_m, 4),
+        "mean_beat_miss_m": round(float(misses.mean()), 4) if misses.size else 0.0,
+        "p95_beat_miss_m": round(float(np.percentile(misses, 95)), 4) if misses.size else 0.0,
         "speed_overshoot_between_knots_mps": round(speed_over, 4),
         "separation_overshoot_between_knots": round(separation_over, 4),
         "fallback_share": round(float((trajectories.fallback > 0).mean()), 4),
