@@ -10,11 +10,16 @@ happened yet.
 
 A solve that does not converge is retried with fallbacks (1 waypoint equalities softened into the
 cost, 2 the reference slowed to half speed, 3 hold position); the best attempt is kept and
-flagged. Every fallback iterates from the best plan of the attempt before it (which has already
-worked its way around the neighbours: it converges in far fewer iterations than from the old
-plan) and returns its best iterate, counting from the drone's previous plan, so a fallback (which
-has no waypoint equalities) returns the previous plan, which every neighbour planned around,
-whenever that still meets every flight constraint and nothing better was found.
+flagged. A solve as asked (level 0) whose enforced waypoints are provably out of reach from the
+drone's state under the speed limit (:func:`swarmgpt.safety.solver.waypoints_out_of_reach`) can
+only spend its iterations failing: it is cut short after ``SEED_ITERATIONS``, enough to seed
+level 1 (starting level 1 from the previous plan instead cost beats: on the 200-drone spin the
+mean beat miss grew from 0.21 m to 0.25 m). Every fallback iterates from the best plan of the
+attempt before it (which has already worked its way around the neighbours: it converges in far
+fewer iterations than from the old plan) and returns its best iterate, counting from the
+drone's previous plan, so a fallback (which has no waypoint equalities) returns the previous
+plan, which every neighbour planned around, whenever that still meets every flight constraint
+and nothing better was found.
 No plan is committed that breaks a limit on its committed rows (the first intervals, which the
 next solves can no longer change) when the previous plan keeps them: the drone then keeps its
 previous plan (level 4), late rather than unsafe. The certificate (:func:`swarmgpt.safety.certify`)
@@ -38,7 +43,8 @@ from swarmgpt.errors import ConfigError
 from swarmgpt.motion.types import Reference
 from swarmgpt.safety.flown import dense_from_knots, interpolation_weights
 from swarmgpt.safety.problem import HorizonData, SolverSettings, build_horizon, solver_settings
-from swarmgpt.safety.solver import DroneProblem, SolveResult, knots_of_plan, plan_violation, solve
+from swarmgpt.safety.solver import (DroneProblem, SolveResult, knots_of_plan, plan_violation, solve,
+                                    waypoints_out_of_reach)
 from swarmgpt.safety.types import SafetyInputError, Trajectories
 
 #: Dense output: at least this rate, and a whole number of samples per control step.
@@ -46,6 +52,10 @@ MIN_DENSE_RATE_HZ = 100.0
 FALLBACK_HOLD = 3
 #: No attempt kept every limit on its committed rows: the drone keeps its previous plan.
 KEPT_PREVIOUS = 4
+#: Iterations of a solve as asked whose beats are out of reach (it only seeds level 1). On the
+#: 200-drone spin: 20 / 50 / 150 / 600 iterations gave 95.1 / 97.7 / 110.7 / 174.2 iterations
+#: per solve and mean beat misses of 0.219 / 0.220 / 0.215 / 0.210 m.
+SEED_ITERATIONS = 50
 #: Share of the soft-waypoint weight at fallback 2: a pull weak enough to give way to neighbours
 #: where the full pull (fallback 1) finds no feasible plan, strong enough to keep approaching.
 SLOW_WAYPOINT_PULL = 0.1
@@ -166,7 +176,7 @@ def select_neighbours(plans: jax.Array, track: jax.Array,
 
 
 def _attempt(data: HorizonData, settings: SolverSettings, problem: DroneProblem, slow, level,
-             start=None) -> SolveResult:
+             start=None, iterations=None) -> SolveResult:
     """Solve at a fallback level: 0 as asked, 1 waypoint equalities softened into the cost,
     2 the reference at half speed with a gentler pull to the waypoints, 3 hold the current
     position (no waypoints).
@@ -177,7 +187,8 @@ def _attempt(data: HorizonData, settings: SolverSettings, problem: DroneProblem,
     track = jnp.where(level == 2, slow, jnp.where(level == FALLBACK_HOLD, hold, problem.track))
     pull = jnp.where(level == 1, 1.0, jnp.where(level == 2, SLOW_WAYPOINT_PULL, 0.0))
     return solve(data, problem._replace(wp_mask=problem.wp_mask & (level == 0),
-                                        wp_soft=problem.wp_mask * pull, track=track), settings, start)
+                                        wp_soft=problem.wp_mask * pull, track=track), settings, start,
+                 iterations)
 
 
 def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
@@ -192,7 +203,13 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
     def keeps_limits(result: SolveResult):
         return jnp.all(plan_violation(data, problem, settings, result.zeta)[1:] <= 1.0)
 
-    first = _attempt(data, settings, problem, slow, 0)
+    # A level 0 that provably cannot converge still seeds level 1 (its best iterate, which has
+    # worked its way towards the beats within the limits, is a better start for the pull
+    # than the previous plan), but it is cut short: the seed is good long before it would fail.
+    reachable = ~jnp.any(waypoints_out_of_reach(data, problem, settings))
+    budget = jnp.where(reachable, settings.max_iterations, min(SEED_ITERATIONS, settings.max_iterations))
+    first = _attempt(data, settings, problem, slow, 0, iterations=budget)
+    first_ok = keeps_limits(first)
 
     def not_done(carry):
         best, ok, level, _, _ = carry
@@ -208,7 +225,7 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
         return best, ok | trial_ok, level, jnp.where(take, level, used), spent + trial.iterations
 
     best, ok, _, used, spent = jax.lax.while_loop(
-        not_done, next_level, (first, keeps_limits(first), jnp.asarray(0), jnp.asarray(0), first.iterations))
+        not_done, next_level, (first, first_ok, jnp.asarray(0), jnp.asarray(0), first.iterations))
 
     def previous_if_better(best: SolveResult):
         kept = plan_violation(data, problem, settings, problem.warm)
