@@ -322,9 +322,9 @@ def _rule(measure: str, direction: int) -> str:
 def describe(brief: Brief, analysis: Any, labels: Sequence[str]) -> str:
     """What the project reads in the words and the music, in one paragraph (never the words
     parroted back)."""
-    from swarmgpt.music.energy import mean_dbfs
+    from swarmgpt.music.energy import span_dbfs
 
-    loud = [mean_dbfs(analysis.beat_dbfs[a:max(b, a + 1)]) for a, b in brief.spans]
+    loud = span_dbfs(analysis, brief.spans)
     k_loud, k_quiet = int(np.argmax(loud)), int(np.argmin(loud))
     music = (f"Music: {analysis.duration:.0f} s at {analysis.tempo_bpm:.0f} BPM, {len(brief.spans)} parts; "
              f"loudest beats {brief.spans[k_loud][0]}-{brief.spans[k_loud][1]} ({loud[k_loud]:.1f} dBFS, "

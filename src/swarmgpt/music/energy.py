@@ -42,6 +42,12 @@ def mean_dbfs(dbfs: np.ndarray) -> float:
     return float(10.0 * np.log10(max(power.mean(), 1e-12)))
 
 
+def _amplitude_pace(dbfs: np.ndarray, reference_dbfs: float) -> np.ndarray:
+    """(A / A_ref) ** :data:`PACE_EXPONENT` of loudness ``dbfs`` (any shape) against
+    ``reference_dbfs``, A the RMS amplitude."""
+    return np.power(10.0, PACE_EXPONENT * (np.asarray(dbfs, dtype=float) - reference_dbfs) / 20.0)
+
+
 def loudness_pace(dbfs: np.ndarray, reference_dbfs: float) -> np.ndarray:
     """How fast a stretch of loudness ``dbfs`` moves relative to one at ``reference_dbfs``:
     (A / A_ref) ** :data:`PACE_EXPONENT`, A the RMS amplitude, within
@@ -53,8 +59,7 @@ def loudness_pace(dbfs: np.ndarray, reference_dbfs: float) -> np.ndarray:
     Returns:
         same shape, dimensionless, > 0.
     """
-    ratio = np.power(10.0, PACE_EXPONENT * (np.asarray(dbfs, dtype=float) - reference_dbfs) / 20.0)
-    return np.clip(ratio, 1.0 / MAX_PACE, MAX_PACE)
+    return np.clip(_amplitude_pace(dbfs, reference_dbfs), 1.0 / MAX_PACE, MAX_PACE)
 
 
 def beat_pace(beat_dbfs: np.ndarray) -> np.ndarray:
@@ -71,7 +76,7 @@ def beat_pace(beat_dbfs: np.ndarray) -> np.ndarray:
     beat_dbfs = np.asarray(beat_dbfs, dtype=float)
     if not beat_dbfs.size:
         return np.ones(0)
-    return np.power(10.0, PACE_EXPONENT * (beat_dbfs - mean_dbfs(beat_dbfs)) / 20.0)
+    return _amplitude_pace(beat_dbfs, mean_dbfs(beat_dbfs))
 
 
 def onset_density(novelty: np.ndarray, rate: float, start: float, end: float,
