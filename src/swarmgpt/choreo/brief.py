@@ -84,26 +84,26 @@ def _composed_readings() -> list[tuple[str, str, int, str]]:
     moves = r"(?: the| their| its)? (?:moves|motions?|movements?|gestures|swings|figures)"
     out.append((f"(?:{_BACK_OFF})?(?:moves|motions?|movements?|gestures) down", "amplitude", -1, "cmp"))
     out.append((f"(?:bring|drop|take|move|get|put|send|lower|ease|set) (?:{_OBJ} )?(?:down|lower)(?! to)|"
-                f"closer to the (?:\\w+ )?(?:floor|ground)", "height", -1, "cmp"))
+                r"closer to the (?:\w+ )?(?:floor|ground)", "height", -1, "cmp"))
     out.append((f"(?:bring|take|move|get|put|send|lift|raise|fly) (?:{_OBJ} )?(?:up|higher)(?! to)|"
-                f"(?:further|farther|higher|more) (?:up )?above the (?:\\w+ )?(?:stage|floor|ground|audience|crowd|heads)",
+                r"(?:further|farther|higher|more) (?:up )?above the (?:\w+ )?(?:stage|floor|ground|audience|crowd|heads)",
                 "height", 1, "cmp"))
-    out.append((f"(?:formations?|shapes?|circles?|swarm|rings?) (?:is |are |looks? |seems? )?"
-                f"(?:too |so |a bit |rather |way too )(?:small|tiny|narrow)", "spread", 1, "cmp"))
-    out.append((f"(?:formations?|shapes?|circles?|swarm|rings?) (?:is |are |looks? |seems? )?"
-                f"(?:too |so |a bit |rather |way too )(?:big|large|wide|huge)", "spread", -1, "cmp"))
-    out.append((f"(?:closer|nearer) (?:to )?(?:each other|one another|together)|"
+    out.append((r"(?:formations?|shapes?|circles?|swarm|rings?) (?:is |are |looks? |seems? )?"
+                r"(?:too |so |a bit |rather |way too )(?:small|tiny|narrow)", "spread", 1, "cmp"))
+    out.append((r"(?:formations?|shapes?|circles?|swarm|rings?) (?:is |are |looks? |seems? )?"
+                r"(?:too |so |a bit |rather |way too )(?:big|large|wide|huge)", "spread", -1, "cmp"))
+    out.append((r"(?:closer|nearer) (?:to )?(?:each other|one another|together)|"
                 f"(?:pull|bring|draw|gather|keep|get) (?:{_OBJ} )?(?:together|closer|nearer)(?! to the)",
                 "spread", -1, "cmp"))
     out.append((f"(?:amplify|enlarge|magnify|exaggerate|scale up|blow up|supersize){moves}|"
-                f"swing (?:wider|bigger|larger|further|more)", "amplitude", 1, "cmp"))
+                r"swing (?:wider|bigger|larger|further|more)", "amplitude", 1, "cmp"))
     out.append((f"(?:tame|scale back|scale down|tone down|dial down|shrink|soften|rein in){moves}|"
-                f"swing (?:less|smaller|narrower)|more delicate|more refined", "amplitude", -1, "cmp"))
+                r"swing (?:less|smaller|narrower)|more delicate|more refined", "amplitude", -1, "cmp"))
     out.append((f"(?:{_CIRCLE_VERBS})(?: (?:them|it|the drones|around|round|about|in circles)){{0,2}} "
-                f"(?:more|a lot|lots)|(?:want|let|have|get|make) (?:them|the drones|it|the swarm) "
+                r"(?:more|a lot|lots)|(?:want|let|have|get|make) (?:them|the drones|it|the swarm) "
                 f"(?:to )?(?:{_CIRCLE_VERBS})", "circling", 1, "cmp"))
     out.append((f"(?:{_CIRCLE_VERBS})(?: (?:them|it|the drones|around|round|about|in circles)){{0,2}} "
-                f"(?:less|fewer|too much|so much|too often|all the time)", "circling", -1, "cmp"))
+                r"(?:less|fewer|too much|so much|too often|all the time)", "circling", -1, "cmp"))
     return out
 
 
