@@ -57,7 +57,7 @@ from swarmgpt.choreo import check  # noqa: E402
 from swarmgpt.choreo.brief import make_brief, read_request  # noqa: E402
 from swarmgpt.choreo.measures import measure_reference, primitives_in, rank_correlation, same_motion, sixth_edges, sixths  # noqa: E402
 from swarmgpt.choreo.parts import parts_of_actions, plan_parts  # noqa: E402
-from swarmgpt.music.energy import mean_dbfs  # noqa: E402
+from swarmgpt.music.energy import mean_dbfs, span_dbfs  # noqa: E402
 
 NEUTRAL = "Design a drone show that fits this music."
 CALM_EXPLOSIVE = "A calm opening, then an explosive chorus."
@@ -160,7 +160,7 @@ def music_row(rev: Revision, name: str, path: Path, n: int = 10, seeds: list[int
     *_, whole_song = sixth_correlation(reference, analysis, 0.0, analysis.duration)
     spans = spans_of(analysis)
     part_speeds = [m.mean_speed for m in measure_reference(reference, analysis.beat_times, spans)]
-    part_loud = [mean_dbfs(analysis.beat_dbfs[a:b + 1]) for a, b in spans]
+    part_loud = span_dbfs(analysis, spans)
     return {"song": name, "tempo_bpm": round(analysis.tempo_bpm, 1), **timing(result, seconds),
             "mean_speed": round(float(np.linalg.norm(reference.vel, axis=-1)[:, reference.t >= 0].mean()), 3),
             "sixth_speeds": [round(v, 3) for v in speeds], "sixth_dbfs": [round(v, 1) for v in loud],
@@ -186,7 +186,7 @@ def scoped_speeds(rev: Revision, path: Path, prompt: str) -> dict:
            "targets": [{k: t.get(k) for k in ("ok", "name", "scope", "asked", "got")} for t in report.get("targets", [])]}
     for intent in brief.reading.intents:
         parts = choreo.brief.resolve_scope(intent.scope, analysis, spans, labels,
-                                           np.array([mean_dbfs(analysis.beat_dbfs[a:b + 1]) for a, b in spans]))
+                                           span_dbfs(analysis, spans))
         w = np.array([analysis.beat_times[spans[k][1]] - analysis.beat_times[spans[k][0]] for k in parts])
         out["scopes"][intent.scope.kind] = {
             "beats": [list(spans[k]) for k in parts],
@@ -202,7 +202,7 @@ def named_row(rev: Revision, path: Path, item: list) -> dict:
     result, seconds = rev.design(analysis, config, text)
     spans = spans_of(analysis)
     labels = [p.label for p in plan_parts(analysis)]
-    loud = np.array([mean_dbfs(analysis.beat_dbfs[a:b + 1]) for a, b in spans])
+    loud = span_dbfs(analysis, spans)
     intent = next((i for i in read_request(text).intents if i.kind == "want"), None)
     parts = choreo.brief.resolve_scope(intent.scope, analysis, spans, labels, loud) if intent else ()
     group = {"spiral": {"spiral", "spiral_speed"}}.get(primitive, {primitive})
@@ -217,7 +217,7 @@ def change_judged(analysis, windows: tuple, before_ref, after_ref, base, result,
     """Whether a refinement moved the asked measure as far as asked over the parts its words
     name, and left the other parts' motion as it was, measured on ``windows`` (parts)."""
     spans, labels = [(p.start_beat, p.end_beat) for p in windows], [p.label for p in windows]
-    loud = np.array([mean_dbfs(analysis.beat_dbfs[a:b + 1]) for a, b in spans])
+    loud = span_dbfs(analysis, spans)
     weights = np.array([analysis.beat_times[b] - analysis.beat_times[a] for a, b in spans])
     intents = [i for i in read_request(text).intents if i.kind == "change" and i.measure == measure]
     scope = intents[0].scope if intents else choreo.brief.ScopeSpec()
