@@ -14,7 +14,8 @@ from swarmgpt.safety.bernstein import bernstein_matrix
 from swarmgpt.safety.flown import dense_from_knots, interpolation_weights
 from swarmgpt.safety.model import A_XY, B_XY, AxisModel, condensed_positions, crazyflie_models, rollout, unit_gain
 from swarmgpt.safety.problem import DEGREE, build_horizon, family_operators, solver_settings
-from swarmgpt.safety.solver import (DroneProblem, am_iteration, initial_iterate, penalty_weights, prepare)
+from swarmgpt.safety.solver import (DroneProblem, am_iteration, initial_iterate, penalty_weights, prepare,
+                                     split_families)
 
 
 # --- Bernstein basis -----------------------------------------------------------------------------
@@ -228,7 +229,7 @@ def test_one_am_iteration_equals_a_dense_least_squares_solve():
         add(ops["track"] @ Pe, np.asarray(problem.track[a]) - off[1:], settings.w_track)
         add(ops["smooth"] @ Pe, -ops["smooth"] @ off, settings.w_smooth)
         add(W2 @ data_np.null, -W2 @ zeta_pin, settings.w_input)
-        aux = it0.aux
+        aux = split_families(data, problem, it0.aux)
         add(ops["position"] @ Pe, np.asarray(aux.box[a]) - ops["position"] @ off, rho * weights.box)
         add(ops["velocity"] @ Pe, np.asarray(aux.speed[a]) - ops["velocity"] @ off, rho * weights.speed)
         add(ops["acceleration"] @ Pe, np.asarray(aux.accel[a]) - ops["acceleration"] @ off, rho * weights.accel)

@@ -27,8 +27,7 @@ import numpy as np
 
 from swarmgpt.config import GRAVITY
 from swarmgpt.safety.problem import HorizonData, SolverSettings
-from swarmgpt.safety.projections import (project_annulus, project_ball, project_box,
-                                         project_outside_unit_ball)
+from swarmgpt.safety.projections import project_annulus, project_box, project_outside_unit_ball
 
 
 class DroneProblem(NamedTuple):
@@ -94,44 +93,84 @@ def _knot_values(knots, wp_rows, nb_knots, data: HorizonData, settings: SolverSe
         collision=(pos[None] - nb_knots @ data.rows_pos.T) / theta[None])
 
 
-def _linear_values(eta, G_wp, data: HorizonData, settings: SolverSettings) -> _Families:
-    """The part of every family that varies with η (3, n); the rest is ``SolveContext.base``."""
-    pos = jnp.einsum("arn,an->ar", data.G_pos, eta)
-    acc = jnp.einsum("arn,an->ar", data.G_acc, eta)
-    theta = jnp.asarray(settings.theta)[:, None]
-    return _Families(waypoint=jnp.einsum("awn,an->aw", G_wp, eta), box=pos,
-                     speed=jnp.einsum("arn,an->ar", data.G_vel, eta), accel=acc, thrust=acc,
-                     collision=jnp.broadcast_to(pos / theta, (1,) + pos.shape))
+#: Slots of the rows grid (:class:`_Grid`): the families on the constraint rows (the waypoints on
+#: the first W), then η itself and the η-part of the knot positions, which no family constrains
+#: (mask 0: they ride along so that one product with the lift gives η and the step test too).
+_WAYPOINT, _BOX, _SPEED, _ACCEL, _THRUST, _ETA, _KNOTS = range(7)
+_SLOTS = 7
 
 
-def _family_values(eta, ctx: "SolveContext", data: HorizonData, settings: SolverSettings) -> _Families:
-    """Every constraint family at η: the linear part plus its value at η = 0."""
-    return jax.tree_util.tree_map(jnp.add, _linear_values(eta, ctx.G_wp, data, settings), ctx.base)
+class _Grid(NamedTuple):
+    """Family entries of one iterate (values, auxiliaries, multipliers or constants), components
+    first so that every operation is one contiguous loop over all families of a kind. B is the
+    slot width: max(W, R, K+1, n), entries past a slot's own count are padding (mask 0).
+
+    rows: (3, 7, B), the slots above, the families on the R constraint rows of each axis.
+    collision: (3, M, B), Θ′-scaled, one slot per neighbour.
+    """
+
+    rows: jax.Array
+    collision: jax.Array
 
 
-def _family_adjoint(y: _Families, G_wp, data: HorizonData, settings: SolverSettings):
-    """Transpose of :func:`_linear_values`: the η-space vector (3, n) Σ_f G_fᵀ y_f."""
-    theta = jnp.asarray(settings.theta)[:, None]
-    position = y.box + jnp.sum(y.collision, axis=0) / theta
-    return (jnp.einsum("awn,aw->an", G_wp, y.waypoint)
-            + jnp.einsum("arn,ar->an", data.G_pos, position)
-            + jnp.einsum("arn,ar->an", data.G_vel, y.speed)
-            + jnp.einsum("arn,ar->an", data.G_acc, y.accel + y.thrust))
+def _slot_width(data: HorizonData, problem: DroneProblem) -> int:
+    return max(problem.wp_mask.shape[0], data.rows_pos.shape[0], data.P_eta.shape[1], data.P_eta.shape[2])
 
 
-def _project(v: _Families, problem: DroneProblem, settings: SolverSettings) -> _Families:
-    lo = jnp.asarray(settings.box_lo)[:, None]
-    hi = jnp.asarray(settings.box_hi)[:, None]
-    # Projections act on 3-vectors: families are stored (3, R), so transpose around them.
-    return _Families(
-        waypoint=problem.wp_target,
-        box=project_box(v.box, lo, hi),
-        speed=project_ball(v.speed.T, settings.v_max).T,
-        accel=project_ball(v.accel.T, settings.a_max).T,
-        thrust=project_annulus(v.thrust.T, settings.thrust_min, settings.thrust_max).T,
-        collision=jnp.swapaxes(project_outside_unit_ball(jnp.swapaxes(v.collision, 1, 2), settings.swerve),
-                               1, 2),
-    )
+def _pad(x: jax.Array, width: int, axis: int = -1) -> jax.Array:
+    """``x`` zero-padded on ``axis`` to ``width`` entries."""
+    widths = [(0, 0)] * x.ndim
+    widths[axis] = (0, width - x.shape[axis])
+    return jnp.pad(x, widths)
+
+
+def stack_families(f: _Families, width: int) -> _Grid:
+    """The families ``f`` laid out as a grid of slot width ``width`` (knot and η slots zero)."""
+    zero = jnp.zeros_like(f.box)
+    slots = [f.waypoint, f.box, f.speed, f.accel, f.thrust, zero, zero]
+    return _Grid(rows=jnp.stack([_pad(s, width) for s in slots], axis=1),
+                 collision=_pad(jnp.swapaxes(f.collision, 0, 1), width))
+
+
+def split_families(data: HorizonData, problem: DroneProblem, grid: _Grid) -> _Families:
+    """The families of a grid (the inverse of :func:`stack_families`)."""
+    W, R = problem.wp_mask.shape[0], data.rows_pos.shape[0]
+    return _Families(waypoint=grid.rows[:, _WAYPOINT, :W], box=grid.rows[:, _BOX, :R],
+                     speed=grid.rows[:, _SPEED, :R], accel=grid.rows[:, _ACCEL, :R],
+                     thrust=grid.rows[:, _THRUST, :R], collision=jnp.swapaxes(grid.collision[:, :, :R], 0, 1))
+
+
+def _values(rows: jax.Array, ctx: "SolveContext", settings: SolverSettings) -> _Grid:
+    """Every family's value at an iterate, from its linear rows (3, 7, B) (the lift applied to
+    its z, or ``ctx.rows`` to its η)."""
+    # Divisions cost far more than multiplications per entry, so scale by 1/Θ′ (3 divisions).
+    scale = 1.0 / np.asarray(settings.theta)[:, None, None]
+    return _Grid(rows=rows + ctx.base.rows, collision=rows[:, _BOX:_BOX + 1] * scale + ctx.base.collision)
+
+
+def _row_targets(target: _Grid, settings: SolverSettings) -> jax.Array:
+    """Transpose of :func:`_values`' linear part: the targets as weights of the lift's rows
+    (3, 7, B); the neighbours' collision rows are all position rows, so their targets sum."""
+    theta = jnp.asarray(settings.theta)[:, None, None]
+    collision = jnp.sum(target.collision, axis=1, keepdims=True) / theta
+    # Added through a 0/1 factor (exact: x + 0·y = x); a select of the slot timed slower.
+    return target.rows + (np.arange(_SLOTS) == _BOX)[None, :, None] * collision
+
+
+def _project(v: _Grid, ctx: "SolveContext", settings: SolverSettings) -> _Grid:
+    """Every family's values projected onto its set (η and knot slots left as they are)."""
+    slot = np.arange(_SLOTS)[None, :, None]
+    lo = jnp.asarray(settings.box_lo)[:, None, None]
+    hi = jnp.asarray(settings.box_hi)[:, None, None]
+    # Speed and acceleration balls are shells of inner radius 0: one projection for the three.
+    shell = (slot == _SPEED) | (slot == _ACCEL) | (slot == _THRUST)
+    inner = np.where(slot == _THRUST, settings.thrust_min, 0.0)
+    outer = np.select([slot == _SPEED, slot == _ACCEL, slot == _THRUST],
+                      [settings.v_max, settings.a_max, settings.thrust_max], np.inf)
+    rows = jnp.where(slot == _WAYPOINT, ctx.waypoints[:, None],
+                     jnp.where(slot == _BOX, project_box(v.rows, lo, hi),
+                               jnp.where(shell, project_annulus(v.rows, inner, outer, axis=0), v.rows)))
+    return _Grid(rows=rows, collision=project_outside_unit_ball(v.collision, settings.swerve, axis=0))
 
 
 def _masks(problem: DroneProblem) -> _Families:
@@ -150,20 +189,6 @@ def penalty_weights(settings: SolverSettings) -> _Families:
     dt = settings.dt
     return _Families(waypoint=settings.w_waypoint, box=1.0, speed=dt**2, accel=dt**4, thrust=dt**4,
                      collision=settings.w_collision)
-
-
-def _residuals(values: _Families, aux: _Families, masks: _Families) -> jax.Array:
-    """Largest residual of each family: component-wise for waypoint/box, vector norm otherwise.
-    Shape (6,)."""
-    diff = jax.tree_util.tree_map(lambda v, h, m: (v - h) * m, values, aux, masks)
-    return jnp.stack([
-        jnp.max(jnp.abs(diff.waypoint), initial=0.0),
-        jnp.max(jnp.abs(diff.box)),
-        jnp.max(jnp.linalg.norm(diff.speed, axis=0)),
-        jnp.max(jnp.linalg.norm(diff.accel, axis=0)),
-        jnp.max(jnp.linalg.norm(diff.thrust, axis=0)),
-        jnp.max(jnp.linalg.norm(diff.collision, axis=1), initial=0.0),
-    ])
 
 
 def plan_violation(data: HorizonData, problem: DroneProblem, settings: SolverSettings, zeta: jax.Array,
@@ -273,33 +298,71 @@ def linear_cost(data: HorizonData, problem: DroneProblem, offset, settings: Solv
             + jnp.einsum("anp,ap->an", data.input_smooth, problem.pin))
 
 
+def _relative_residuals(values: _Grid, aux: _Grid, knots_before: jax.Array, ctx: "SolveContext",
+                        settings: SolverSettings) -> tuple[jax.Array, jax.Array]:
+    """Largest residual of each family relative to its tolerance, shape (6,) (component-wise for
+    waypoint/box, vector norm otherwise), and the step: the largest change of a knot position
+    since ``knots_before`` (3, B).
+
+    All in one reduction over the rows grid's shape (7, B): the η slot, which has no family,
+    takes the collision residuals (the largest over the neighbours), so that the families come
+    in slot order, and the knot slot the knots' change. The maxima are taken of squares, and the
+    square roots of the seven maxima only (exact: the square root is monotone)."""
+    diff = jax.tree_util.tree_map(lambda v, h, m: (v - h) * m, values, aux, ctx.mask)
+    slot = np.arange(_SLOTS)[:, None]
+    rows = jnp.where(slot[None] == _KNOTS, values.rows - knots_before[:, None], diff.rows)
+    squares = rows * rows
+    collision = jnp.max(jnp.sum(diff.collision * diff.collision, axis=0), axis=0, initial=0.0)
+    per_entry = jnp.where(np.isin(slot, [_WAYPOINT, _BOX, _KNOTS]), jnp.max(squares, axis=0),
+                          jnp.where(slot == _ETA, collision, jnp.sum(squares, axis=0)))
+    largest = jnp.sqrt(jnp.max(per_entry, axis=1))
+    return largest[:_KNOTS] / _tolerances(settings), largest[_KNOTS]
+
+
 class Iterate(NamedTuple):
-    """Solver state between iterations (η per axis (3, n), auxiliaries, multipliers, ρ, stats)."""
+    """Solver state between iterations: η per axis (3, n); auxiliaries and multipliers of every
+    family as grids (:class:`_Grid`); ρ; stats; knots (3, B), the η-part of the iterate's knot
+    positions (K+1, then padding) for the step test; the best iterate so far (its score is the
+    largest of its residuals)."""
 
     eta: jax.Array
-    aux: _Families
-    lam: _Families
+    aux: _Grid
+    lam: _Grid
     rho: jax.Array
     iteration: jax.Array
     score: jax.Array
     step: jax.Array
+    knots: jax.Array
     best_eta: jax.Array
-    best_score: jax.Array
     best_residuals: jax.Array
 
 
 class SolveContext(NamedTuple):
-    """What stays fixed during one solve: knot offsets (3, K+1) at η = 0, the cost gradient there
-    (3, n), the per-axis factorisation M(ρ)⁻¹ = T diag(1/(1+ρμ)) Tᵀ, the families' values at
-    η = 0 (``base``), the waypoint rows as maps from η (3, W, n)."""
+    """What stays fixed during one solve (grids of slot width B, see :class:`_Grid`).
+
+    offset: knot positions at η = 0, (3, K+1). zeta_pinned: ζ at η = 0, (3, 11).
+    rows: the rows grid's linear part as a map from η, (3, 7, B, n): waypoint, position,
+        velocity, acceleration rows (twice: acceleration and thrust), the identity and P_eta.
+    mu, lift, gradient: the per-axis factorisation M(ρ)⁻¹ = T diag(1/(1+ρμ)) Tᵀ, μ (3, n), in
+        its eigen-coordinates z (η = T z): lift = rows T (3, 7, B, n) and the cost gradient at
+        η = 0 as Tᵀ ∇ (3, n). An iteration then needs one product with the lift's transpose (the
+        right-hand side) and one with the lift (every row, the knots and η), whatever ρ is.
+    base: the families' values at η = 0. weight: each entry's penalty weight
+        (:func:`penalty_weights`, broadcast). mask: 1 where an entry is enforced, 0 on padding
+        and on the knot and η slots. All grids.
+    waypoints: the waypoint targets, (3, B).
+    """
 
     offset: jax.Array
-    gradient0: jax.Array
-    mu: jax.Array
-    T: jax.Array
-    base: _Families
     zeta_pinned: jax.Array
-    G_wp: jax.Array
+    rows: jax.Array
+    mu: jax.Array
+    lift: jax.Array
+    gradient: jax.Array
+    base: _Grid
+    weight: _Grid
+    mask: _Grid
+    waypoints: jax.Array
 
 
 def prepare(data: HorizonData, problem: DroneProblem, settings: SolverSettings) -> SolveContext:
@@ -314,19 +377,21 @@ def prepare(data: HorizonData, problem: DroneProblem, settings: SolverSettings) 
     chol_inverse = jnp.linalg.inv(jnp.linalg.cholesky(hessian))
     S = penalty_matrix(data, problem, settings)
     mu, U = jnp.linalg.eigh(chol_inverse @ S @ jnp.swapaxes(chol_inverse, 1, 2))
+    T = jnp.swapaxes(chol_inverse, 1, 2) @ U
+    width = _slot_width(data, problem)
+    identity = jnp.broadcast_to(jnp.eye(T.shape[2]), T.shape)
+    rows = jnp.stack([_pad(G, width, axis=1) for G in
+                      (G_wp, data.G_pos, data.G_vel, data.G_acc, data.G_acc, identity, data.P_eta)], axis=1)
+    families = _knot_values(offset, problem.wp_rows, problem.nb_knots, data, settings)
+    w = penalty_weights(settings)
+    weight = _Grid(rows=jnp.stack([w.waypoint, w.box, w.speed, w.accel, w.thrust, 1.0, 1.0])[None, :, None],
+                   collision=jnp.asarray(w.collision))
+    mask = stack_families(jax.tree_util.tree_map(lambda m, v: jnp.broadcast_to(m, v.shape), _masks(problem), families),
+                          width)
     return SolveContext(
-        offset=offset, gradient0=gradient0, mu=mu,
-        T=jnp.swapaxes(chol_inverse, 1, 2) @ U,
-        base=_knot_values(offset, problem.wp_rows, problem.nb_knots, data, settings),
-        zeta_pinned=jnp.einsum("zp,ap->az", data.pin_inverse, problem.pin), G_wp=G_wp)
-
-
-def _knots(data: HorizonData, ctx: SolveContext, eta):
-    return jnp.einsum("akn,an->ak", data.P_eta, eta) + ctx.offset
-
-
-def _relative_residuals(values, aux, problem, settings):
-    return _residuals(values, aux, _masks(problem)) / _tolerances(settings)
+        offset=offset, zeta_pinned=jnp.einsum("zp,ap->az", data.pin_inverse, problem.pin), rows=rows, mu=mu,
+        lift=jnp.einsum("asbn,anm->asbm", rows, T), gradient=jnp.einsum("anm,an->am", T, gradient0),
+        base=stack_families(families, width), weight=weight, mask=mask, waypoints=_pad(problem.wp_target, width))
 
 
 def initial_iterate(data: HorizonData, problem: DroneProblem, settings: SolverSettings,
@@ -334,48 +399,55 @@ def initial_iterate(data: HorizonData, problem: DroneProblem, settings: SolverSe
     """The warm start: η from ``start`` (3, 11), by default the shifted previous plan,
     auxiliaries projected, multipliers 0. The best iterate so far is the shifted previous plan
     (see :func:`solve`)."""
-    eta0 = (problem.warm - ctx.zeta_pinned) @ data.null
-    values0 = _family_values(eta0, ctx, data, settings)
-    aux0 = _project(values0, problem, settings)
-    residuals0 = _relative_residuals(values0, aux0, problem, settings)
-    if start is not None:
-        eta_start = (start - ctx.zeta_pinned) @ data.null
-        aux_start = _project(_family_values(eta_start, ctx, data, settings), problem, settings)
-    else:
-        eta_start, aux_start = eta0, aux0
+    def at(zeta):
+        eta = (zeta - ctx.zeta_pinned) @ data.null
+        values = _values(jnp.einsum("asbn,an->asb", ctx.rows, eta), ctx, settings)
+        return eta, values, _project(values, ctx, settings)
+
+    eta0, values0, aux0 = at(problem.warm)
+    residuals0, _ = _relative_residuals(values0, aux0, values0.rows[:, _KNOTS], ctx, settings)
+    eta_start, values_start, aux_start = (eta0, values0, aux0) if start is None else at(start)
     return Iterate(eta=eta_start, aux=aux_start, lam=jax.tree_util.tree_map(jnp.zeros_like, values0),
                    rho=jnp.asarray(settings.rho_start), iteration=jnp.asarray(0),
-                   score=jnp.max(residuals0), step=jnp.asarray(jnp.inf), best_eta=eta0,
-                   best_score=jnp.max(residuals0), best_residuals=residuals0)
+                   score=jnp.max(residuals0), step=jnp.asarray(jnp.inf), knots=values_start.rows[:, _KNOTS],
+                   best_eta=eta0, best_residuals=residuals0)
 
 
 def am_iteration(data: HorizonData, problem: DroneProblem, settings: SolverSettings,
                  ctx: SolveContext, it: Iterate) -> Iterate:
-    """One alternating-minimisation iteration: linear solve, projections, multipliers, ρ."""
+    """One alternating-minimisation iteration: linear solve, projections, multipliers, ρ.
+
+    The solve works in the eigen-coordinates z: Tᵀ of the right-hand side is the lift's
+    transpose applied to the families' targets, and the lift applied to z gives every family's
+    linear part, the knots and η in one product."""
     rho = it.rho
-    masks, weights = _masks(problem), penalty_weights(settings)
     target = jax.tree_util.tree_map(lambda h, c, lam, m, w: (rho * w * (h - c) - lam) * m,
-                                    it.aux, ctx.base, it.lam, masks, weights)
-    rhs = -ctx.gradient0 + _family_adjoint(target, ctx.G_wp, data, settings)
-    eta = jnp.einsum("anm,am->an", ctx.T, jnp.einsum("anm,an->am", ctx.T, rhs) / (1.0 + rho * ctx.mu))
-    values = _family_values(eta, ctx, data, settings)
-    shifted = jax.tree_util.tree_map(lambda v, lam, w: v + lam / (rho * w), values, it.lam, weights)
-    aux = _project(shifted, problem, settings)
+                                    it.aux, ctx.base, it.lam, ctx.mask, ctx.weight)
+    # Contract over the flattened grid (a bitcast): over (slot, entry) XLA would transpose the lift.
+    lift = ctx.lift.reshape(ctx.lift.shape[0], -1, ctx.lift.shape[-1])
+    rhs = jnp.einsum("aln,al->an", lift, _row_targets(target, settings).reshape(lift.shape[:2])) - ctx.gradient
+    values = _values(jnp.einsum("asbn,an->asb", ctx.lift, rhs / (1.0 + rho * ctx.mu)), ctx, settings)
+    # One division per slot, not per entry (see _values).
+    shifted = jax.tree_util.tree_map(lambda v, lam, w: v + lam * (1.0 / (rho * w)), values, it.lam, ctx.weight)
+    aux = _project(shifted, ctx, settings)
     lam = jax.tree_util.tree_map(lambda lam, v, h, m, w: (lam + rho * w * (v - h)) * m,
-                                 it.lam, values, aux, masks, weights)
-    residuals = _relative_residuals(values, aux, problem, settings)
+                                 it.lam, values, aux, ctx.mask, ctx.weight)
+    residuals, step = _relative_residuals(values, aux, it.knots, ctx, settings)
     score = jnp.max(residuals)
-    step = jnp.max(jnp.abs(jnp.einsum("akn,an->ak", data.P_eta, eta - it.eta)))
+    eta = values.rows[:, _ETA, :data.P_eta.shape[2]]
     # Every feasible iterate beats the earlier ones: the iterations also descend the cost, and
     # keeping the first feasible one would keep a feasible warm start (a drone stuck hovering)
     # however far the cost has pulled the plan since.
-    better = (score <= 1.0) | (score < it.best_score)
+    better = (score <= 1.0) | (score < jnp.max(it.best_residuals))
     return Iterate(eta=eta, aux=aux, lam=lam,
                    rho=jnp.minimum(rho * settings.rho_growth, settings.rho_max),
-                   iteration=it.iteration + 1, score=score, step=step,
+                   iteration=it.iteration + 1, score=score, step=step, knots=values.rows[:, _KNOTS],
                    best_eta=jnp.where(better, eta, it.best_eta),
-                   best_score=jnp.where(better, score, it.best_score),
                    best_residuals=jnp.where(better, residuals, it.best_residuals))
+
+
+def _knots(data: HorizonData, ctx: SolveContext, eta):
+    return jnp.einsum("akn,an->ak", data.P_eta, eta) + ctx.offset
 
 
 def solve(data: HorizonData, problem: DroneProblem, settings: SolverSettings,
@@ -394,6 +466,6 @@ def solve(data: HorizonData, problem: DroneProblem, settings: SolverSettings,
     final = jax.lax.while_loop(keep_going, lambda it: am_iteration(data, problem, settings, ctx, it),
                                initial_iterate(data, problem, settings, ctx, start))
     zeta = ctx.zeta_pinned + final.best_eta @ data.null.T
+    score = jnp.max(final.best_residuals)
     return SolveResult(zeta=zeta, knots=_knots(data, ctx, final.best_eta), iterations=final.iteration,
-                       converged=final.best_score <= 1.0, score=final.best_score,
-                       residuals=final.best_residuals)
+                       converged=score <= 1.0, score=score, residuals=final.best_residuals)
