@@ -8,6 +8,7 @@ numpy arrays.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 #: Below this norm a vector has no direction; the outside-of-ball projection then pushes along +z.
@@ -15,7 +16,8 @@ _TINY = 1e-12
 
 
 def _squared_norm(v, axis):
-    return jnp.sum(v * v, axis=axis, keepdims=True)
+    # A sum of the three squares, not a reduction: XLA then fuses it into each loop that needs it.
+    return sum(jax.lax.slice_in_dim(v, i, i + 1, axis=axis) ** 2 for i in range(3))
 
 
 def _unit_z(v, axis):
