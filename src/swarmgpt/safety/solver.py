@@ -12,7 +12,10 @@ and it stops when every family's residual ‖G_f ζ + c_f − h_f‖∞ is under
 linear solve uses the structure of the problem: per axis the matrix is H + ρ S with H the cost
 Hessian (constant) and S = Σ_f G_fᵀG_f (constant within a solve: all neighbours share one G, so
 their terms sum), so one eigendecomposition of L⁻¹ S L⁻ᵀ per axis and solve turns every
-iteration's solve into two 8 × 8 products, whatever ρ is.
+iteration's solve into a scaling of its eigen-coordinates z (η = T z), whatever ρ is. With
+every family's rows stacked into one map from z (the lift, :class:`SolveContext`), an
+iteration is two products, the lift's transpose on the targets and the lift on z, and a few
+elementwise loops over the families stacked as two grids (:class:`_Grid`).
 
 All functions are pure and jit-able; shapes are fixed (neighbours and waypoints are masked).
 """
@@ -114,6 +117,7 @@ class _Grid(NamedTuple):
 
 
 def _slot_width(data: HorizonData, problem: DroneProblem) -> int:
+    """B: room for the waypoints, the constraint rows, the knots and η in one slot each."""
     return max(problem.wp_mask.shape[0], data.rows_pos.shape[0], data.P_eta.shape[1], data.P_eta.shape[2])
 
 
@@ -384,10 +388,11 @@ def prepare(data: HorizonData, problem: DroneProblem, settings: SolverSettings) 
                       (G_wp, data.G_pos, data.G_vel, data.G_acc, data.G_acc, identity, data.P_eta)], axis=1)
     families = _knot_values(offset, problem.wp_rows, problem.nb_knots, data, settings)
     w = penalty_weights(settings)
+    # The η and knot slots are masked: any weight but 0 (λ/(ρw) must stay 0 there) will do.
     weight = _Grid(rows=jnp.stack([w.waypoint, w.box, w.speed, w.accel, w.thrust, 1.0, 1.0])[None, :, None],
                    collision=jnp.asarray(w.collision))
-    mask = stack_families(jax.tree_util.tree_map(lambda m, v: jnp.broadcast_to(m, v.shape), _masks(problem), families),
-                          width)
+    masks = jax.tree_util.tree_map(lambda m, v: jnp.broadcast_to(m, v.shape), _masks(problem), families)
+    mask = stack_families(masks, width)
     return SolveContext(
         offset=offset, zeta_pinned=jnp.einsum("zp,ap->az", data.pin_inverse, problem.pin), rows=rows, mu=mu,
         lift=jnp.einsum("asbn,anm->asbm", rows, T), gradient=jnp.einsum("anm,an->am", T, gradient0),
