@@ -146,9 +146,10 @@ def test_interpolation_weights_agree_with_dense_samples():
 # --- projections ---------------------------------------------------------------------------------
 
 def test_ball_projection_is_nearest_point():
+    """The speed and acceleration balls are shells of inner radius 0."""
     rng = np.random.default_rng(3)
     v = rng.normal(size=(200, 3)) * 3
-    out = np.asarray(proj.project_ball(v, 1.5))
+    out = np.asarray(proj.project_annulus(v, 0.0, 1.5))
     n = np.linalg.norm(v, axis=1)
     assert np.all(np.linalg.norm(out, axis=1) <= 1.5 + 1e-12)
     np.testing.assert_allclose(out[n <= 1.5], v[n <= 1.5])

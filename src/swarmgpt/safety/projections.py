@@ -27,18 +27,13 @@ def _unit_z(v, axis):
     return jnp.array([0.0, 0.0, 1.0]).reshape(shape)
 
 
-# Each projection scales its vectors by one factor per vector, from one square root: under
-# jax.jit that is one loop over the vectors and one over the components.
-
-
-def project_ball(v, radius, axis=-1):
-    """Nearest point of the ball ‖v‖ ≤ radius (speed, acceleration)."""
-    return project_annulus(v, 0.0, radius, axis)
+# The two projections below scale each vector by one factor, from one square root: under jax.jit
+# that is one loop over the vectors and one over the components.
 
 
 def project_annulus(v, inner, outer, axis=-1):
-    """Nearest point of the shell inner ≤ ‖v‖ ≤ outer (thrust on a + g e_z; a ball for inner = 0);
-    a zero vector goes to the inner sphere along +z."""
+    """Nearest point of the shell inner ≤ ‖v‖ ≤ outer (thrust on a + g e_z; with inner = 0 the
+    ball of speed and acceleration); a zero vector goes to the inner sphere along +z."""
     squared = _squared_norm(v, axis)
     n = jnp.sqrt(squared)
     return jnp.where(squared > _TINY**2, v * (jnp.clip(n, inner, outer) / jnp.maximum(n, _TINY)),
