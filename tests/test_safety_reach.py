@@ -140,3 +140,29 @@ def test_a_horizon_too_short_for_the_bound_skips_nothing():
     far = _problem(settings, here, np.zeros(3), 4 * settings.dt, here + [30.0, 0.0, 0.0])
     assert not np.any(np.asarray(waypoints_out_of_reach(data, far, settings)))
     assert bool(_setup()[1].reach_bounded)
+
+
+def test_the_fallback_for_a_beat_out_of_reach_settles_quickly():
+    """A beat 1.6x farther than the speed limit allows: the attempt as asked is cut short and the
+    one with the beat softened into the cost settles. With speed and acceleration penalised as the
+    distance they make over 0.354 s (problem.limit_penalty_weights) it settles in 41–94 iterations
+    here; over one control step (the weights before) it took 84–138."""
+    from swarmgpt.safety.filter import SEED_ITERATIONS, _attempt
+
+    settings, data = _setup()
+    settings = dataclasses.replace(settings, max_iterations=600)
+    rng = np.random.default_rng(0)
+    iterations = []
+    for trial in range(6):
+        direction = rng.normal(size=3) * np.array([1.0, 1.0, 0.2])
+        direction /= np.linalg.norm(direction)
+        velocity = rng.normal(size=3) * np.array([0.8, 0.8, 0.16])
+        beat_s = 1.0 + 0.4 * trial
+        start = np.array([0.0, 0.0, 5.0])
+        problem = _problem(settings, start, velocity, beat_s, start + direction * 1.6 * 1.73 * beat_s)
+        assert bool(jnp.any(waypoints_out_of_reach(data, problem, settings)))
+        seed = _attempt(data, settings, problem, problem.track, 0, None, SEED_ITERATIONS)
+        softened = _attempt(data, settings, problem, problem.track, 1, seed.zeta)
+        assert bool(softened.converged)
+        iterations.append(int(softened.iterations))
+    assert np.mean(iterations) <= 80, iterations

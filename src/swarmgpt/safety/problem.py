@@ -107,7 +107,7 @@ class SolverSettings:
     w_track: float = 1.0
     w_smooth: float = 1e-3
     w_input: float = 1e-3
-    # Penalty weights of the waypoint and collision families (see solver.penalty_weights).
+    # Penalty weights of the waypoint and collision families (the limits': limit_penalty_weights).
     w_waypoint: float = 1.0
     #: Weight (per m², like the tracking weight per knot) of waypoints softened into the cost.
     w_soft_waypoint: float = 500.0
@@ -221,6 +221,28 @@ def solver_settings(config: SwarmConfig) -> SolverSettings:
     )
 
 
+#: Speed and acceleration residuals are penalised as the distance they make over this time, s
+#: (the penalty weighs speed rows τ² and acceleration rows τ⁴ against the room's metres). Tuned on
+#: bench/suite.py at 8 Hz, iterations per solve summed over 20 scene runs: τ = dt (every family in
+#: metres per control step, the weights before) 843; 2 dt 735; 0.354 s ≈ 2.8 dt 645; 3.5 dt 707;
+#: a residual at its tolerance costing the same in every family (≈ 4 dt) 678. Mean beat miss
+#: 0.0207 m at dt and at 0.354 s; certified runs the same (19 of 20).
+LIMIT_PENALTY_TIME_S = 0.354
+
+
+def limit_penalty_weights() -> tuple[float, float, float]:
+    """Penalty weights of the room, speed and acceleration rows (the thrust rows share the
+    acceleration's), per unit of ρ: 1, τ², τ⁴ with τ = LIMIT_PENALTY_TIME_S.
+
+    With τ = dt the speed and acceleration penalties were too weak against the soft pull of a
+    fallback: a drone whose beat was out of reach spent ~450 iterations there with its speed
+    residual 10–150 times its tolerance while ρ sat at its cap (spin200: 97.7 iterations per solve,
+    52.4 with τ = 0.354 s).
+    """
+    tau = LIMIT_PENALTY_TIME_S
+    return 1.0, tau**2, tau**4
+
+
 class HorizonData(NamedTuple):
     """Constant matrices of the horizon problem. Leading axis 3 = (x, y, z); n = 8 free
     directions; K = horizon.
@@ -229,7 +251,7 @@ class HorizonData(NamedTuple):
     null (11, n), pin_inverse (11, 3): ζ = pin_inverse c + null η.
     hessian (3, n, n): the cost Hessian of each axis (tracking and smoothness).
     S_fixed (3, n, n): Σ w_f G_fᵀG_f of the box, speed, acceleration and thrust families (weights
-        of solver.penalty_weights).
+        of :func:`limit_penalty_weights`).
     S_pos (3, n, n): G_posᵀG_pos (one collision constraint, before the 1/Θ′² scale).
     input_smooth (3, n, 3): w_input·(W₂N)ᵀ(W₂ C⁺) — the pinned part of the reference-smoothness gradient.
     rows_pos, rows_vel, rows_acc (R, K+1): the flown position, velocity and acceleration at the
@@ -384,6 +406,7 @@ def build_horizon(settings: SolverSettings) -> HorizonData:
 
     ops = family_operators(K, dt, settings.subsamples)
     models = crazyflie_models(1.0 / dt)
+    w_box, w_speed, w_accel = limit_penalty_weights()
     P_eta, P_pin, P_x0, hessians, S_fixed, S_pos, input_smooth = [], [], [], [], [], [], []
     for model in models:
         Sx, Pz = _axis_knot_maps(model, inputs_of_zeta, K)
@@ -398,7 +421,7 @@ def build_horizon(settings: SolverSettings) -> HorizonData:
         hessians.append(hessian)
         Gp, Gv, Ga = ops["position"] @ Pe, ops["velocity"] @ Pe, ops["acceleration"] @ Pe
         # Acceleration rows appear in two families (the a_max ball and the thrust annulus).
-        S_fixed.append(Gp.T @ Gp + dt**2 * Gv.T @ Gv + 2.0 * dt**4 * Ga.T @ Ga)
+        S_fixed.append(w_box * Gp.T @ Gp + w_speed * Gv.T @ Gv + 2.0 * w_accel * Ga.T @ Ga)
         S_pos.append(Gp.T @ Gp)
         input_smooth.append(settings.w_input * Gi.T @ (W2 @ pin_inverse))
 

@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from swarmgpt.config import GRAVITY
-from swarmgpt.safety.problem import HorizonData, SolverSettings
+from swarmgpt.safety.problem import HorizonData, SolverSettings, limit_penalty_weights
 from swarmgpt.safety.projections import (project_annulus, project_ball, project_box,
                                          project_outside_unit_ball)
 
@@ -145,10 +145,9 @@ def _masks(problem: DroneProblem) -> _Families:
 
 
 def penalty_weights(settings: SolverSettings) -> _Families:
-    """Relative penalty weight of each family: velocity and acceleration rows carry 1/dt and
-    1/dt² factors, so they are weighted by dt² and dt⁴ to put every family in metres."""
-    dt = settings.dt
-    return _Families(waypoint=settings.w_waypoint, box=1.0, speed=dt**2, accel=dt**4, thrust=dt**4,
+    """Relative penalty weight of each family (the limits': :func:`limit_penalty_weights`)."""
+    box, speed, accel = limit_penalty_weights()
+    return _Families(waypoint=settings.w_waypoint, box=box, speed=speed, accel=accel, thrust=accel,
                      collision=settings.w_collision)
 
 
