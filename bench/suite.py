@@ -52,6 +52,7 @@ from swarmgpt.motion.registry import REGISTRY  # noqa: E402
 from swarmgpt.motion.types import Reference  # noqa: E402
 from swarmgpt.safety import Trajectories, certify  # noqa: E402
 from swarmgpt.safety import scenes  # noqa: E402
+from swarmgpt.safety.certify import beat_misses  # noqa: E402
 from swarmgpt.safety.filter import KEPT_PREVIOUS  # noqa: E402
 
 ENVELOPES = {"small": (0.075, 0.075, 0.18), "default": (0.125, 0.125, 0.3)}
@@ -143,16 +144,6 @@ def inter_knot_overshoot(trajectories: Trajectories, theta: np.ndarray) -> tuple
     return speed_over, worst
 
 
-def beat_misses(trajectories: Trajectories, reference: Reference) -> np.ndarray:
-    """Distance (m) of the flown position from every enforced waypoint at its time, shape (B,)."""
-    misses = []
-    for i in range(reference.n_drones):
-        flown = np.stack([np.interp(reference.waypoint_times, trajectories.t, trajectories.pos[i, :, a])
-                          for a in range(3)], axis=1)
-        misses.append(np.linalg.norm(flown - reference.waypoint_pos[i], axis=1)[reference.waypoint_mask[i]])
-    return np.concatenate(misses)
-
-
 def _convert(value, cls):
     """``value`` (a dataclass of another revision) as ``cls``, field by field."""
     fields = {f.name for f in dataclasses.fields(value)}
@@ -195,7 +186,8 @@ def run(code: Code, name: str, reference: Reference, envelope: str) -> dict:
     report = certify(trajectories, config, reference)
     speed_over, separation_over = inter_knot_overshoot(trajectories, config.theta)
     ref_speed = float(np.linalg.norm(np.diff(reference.pos, axis=1), axis=-1).max() * reference.rate_hz)
-    misses = beat_misses(trajectories, reference)
+    enforced = np.asarray(reference.waypoint_mask, dtype=bool)
+    misses = beat_misses(trajectories.t, trajectories.pos, reference)[enforced]
     return {
         "scene": name, "envelope": envelope, "code": code.label, "n_drones": reference.n_drones,
         "show_s": round(float(reference.duration), 3), "reference_max_speed_mps": round(ref_speed, 3),

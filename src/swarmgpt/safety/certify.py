@@ -313,15 +313,20 @@ def _sample(t: np.ndarray, pos: np.ndarray, times: np.ndarray) -> np.ndarray:
     return pos[:, k] * (1 - w) + pos[:, k + 1] * w
 
 
+def beat_misses(t: np.ndarray, pos: np.ndarray, reference: Reference) -> np.ndarray:
+    """How far (m) the flown positions ``pos`` (N, T, 3) at times ``t`` (T,) are from every
+    waypoint of ``reference`` at its time, shape (N, W); 0 where a waypoint is not enforced."""
+    flown = _sample(t, pos, np.asarray(reference.waypoint_times, dtype=float))
+    miss = np.linalg.norm(flown - reference.waypoint_pos, axis=-1)
+    return np.where(np.asarray(reference.waypoint_mask, dtype=bool), miss, 0.0)
+
+
 def _reference_checks(findings: _Findings, t, pos, reference: Reference) -> tuple[float, float]:
     if reference.pos.shape[0] != pos.shape[0]:
         raise SafetyInputError(f"reference: {reference.pos.shape[0]} drones, trajectories: {pos.shape[0]}")
     error = 0.0
-    mask = np.asarray(reference.waypoint_mask, dtype=bool)
-    if mask.any():
-        flown = _sample(t, pos, np.asarray(reference.waypoint_times, dtype=float))
-        miss = np.linalg.norm(flown - reference.waypoint_pos, axis=-1)
-        miss = np.where(mask, miss, 0.0)
+    if np.any(reference.waypoint_mask):
+        miss = beat_misses(t, pos, reference)
         error = float(miss.max())
         for drone, w in np.argwhere(miss > WAYPOINT_TOLERANCE_M):
             at = float(reference.waypoint_times[w])
