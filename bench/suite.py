@@ -7,7 +7,8 @@ default one, 0.25 / 0.6 m):
 - ``point12``: 12 drones on a 3 m circle swap through its centre in 4 s;
 - ``mirror16/64/144``: a grid at 0.6 m mirrored left-right (every column pair head-on);
 - ``formations10/50/200``: one show through every registry formation (circle, star, cone, line,
-  grid, layers, sphere, back to the circle), drones assigned to targets as the motion stage does;
+  grid, layers, sphere, back to the circle), drones assigned to targets as the motion stage does,
+  each formation at least 0.5 m above the floor;
 - ``random0…``: random waypoint plans (:func:`swarmgpt.safety.scenes.shuffled_slots`, 20 drones);
 - ``spin200``: a 200-drone grid turning faster than the speed limit allows (the reference itself
   breaks the limit: the target is no collision and no broken limit, only named late beats).
@@ -57,6 +58,7 @@ from swarmgpt.safety.filter import KEPT_PREVIOUS  # noqa: E402
 
 ENVELOPES = {"small": (0.075, 0.075, 0.18), "default": (0.125, 0.125, 0.3)}
 HEIGHT = 1.2  # m
+MIN_FORMATION_HEIGHT = 0.5  # m, the lowest drone of a formation
 SPACING = 0.6  # m, grids
 #: Moves are given the time that keeps a minimum-jerk line (peak speed 1.875 d / T) at this
 #: share of the speed limit, and at least the scene's own time.
@@ -89,6 +91,9 @@ def _formations(n: int, radii) -> Reference:
     for name in FORMATION_CYCLE:
         primitive = REGISTRY[name]
         target = shapes[name](n, primitive.resolve(dict(primitive.example)), config)
+        # Lifted clear of the floor where it would reach below (a 200-drone sphere is 4.9 m tall):
+        # the motion stage refuses such a formation, the filter could only miss its beats.
+        target = target + [0.0, 0.0, max(0.0, MIN_FORMATION_HEIGHT - float(target[:, 2].min()))]
         points.append(target if not points else formations.assign(points[-1], target))
     times, plan = [0.0, 1.0], [points[0], points[0]]
     for previous, target in zip(points, points[1:]):

@@ -144,9 +144,10 @@ def test_a_horizon_too_short_for_the_bound_skips_nothing():
 
 def test_the_fallback_for_a_beat_out_of_reach_settles_quickly():
     """A beat 1.6x farther than the speed limit allows: the attempt as asked is cut short and the
-    one with the beat softened into the cost settles. With speed and acceleration penalised as the
-    distance they make over 0.354 s (problem.limit_penalty_weights) it settles in 41–94 iterations
-    here; over one control step (the weights before) it took 84–138."""
+    one with the beat softened into the cost settles. Started from the seed with the penalty at
+    filter.FALLBACK_RHO_START it settles in 19–62 iterations here (mean 37.8); from ρ = 1 it took
+    41–94 (mean 65.5), and with the limits penalised over one control step (the weights before
+    problem.limit_penalty_weights) 84–138."""
     from swarmgpt.safety.filter import SEED_ITERATIONS, _attempt
 
     settings, data = _setup()
@@ -165,4 +166,4 @@ def test_the_fallback_for_a_beat_out_of_reach_settles_quickly():
         softened = _attempt(data, settings, problem, problem.track, 1, seed.zeta)
         assert bool(softened.converged)
         iterations.append(int(softened.iterations))
-    assert np.mean(iterations) <= 80, iterations
+    assert np.mean(iterations) <= 50, iterations

@@ -192,25 +192,20 @@ def _starved_crossing(iterations):
     return _filter_and_certify(reference, config)
 
 
-@pytest.mark.parametrize("iterations", [40, 60, 80, 100])
-def test_a_solve_starved_of_iterations_makes_drones_late_never_collide(iterations):
+@pytest.mark.parametrize("iterations", [20, 40, 60, 80, 100])
+def test_a_solve_starved_of_iterations_makes_drones_late_never_unsafe(iterations):
     """A plan is committed only if it keeps every limit where it is about to be flown, else the
     drone keeps its previous plan (which the other drones planned around), so the show comes out
-    late with every pair apart. (Committing the best unconverged attempt instead, as before,
-    collided at 60 iterations: minimum scaled distance 0.83.)"""
+    late with every pair apart and every limit kept. (Committing the best unconverged attempt
+    instead, as before, collided at 60 iterations: minimum scaled distance 0.83. With fallbacks
+    started from ρ = 1, not filter.FALLBACK_RHO_START, the kept plans sped to 1.759 m/s at 60.)"""
     from swarmgpt.safety.filter import KEPT_PREVIOUS
 
     trajectories, report = _starved_crossing(iterations)
     assert (trajectories.fallback > 0).mean() > 0.2 and not trajectories.converged.all()
     assert (trajectories.fallback == KEPT_PREVIOUS).any()
     assert report.min_scaled_distance >= 1.0
-    assert set(report.counts) <= {"waypoint", "speed"}, report.counts
+    assert report.safe, (report.counts, report.max_speed_mps)
     # Late, and the certificate says so: the beats it missed are named.
-    assert not report.on_beat and report.counts.get("waypoint", 0) > 0
-    if not report.safe:
-        # A known gap, not a pass: the previous plan, kept for several steps when no attempt
-        # keeps the limits, can speed past v_max (1.759 m/s at 60 iterations; with the weights
-        # before, 1.732 and 1.734 at 80 and 100). A braking fallback that provably keeps every
-        # limit is not built; the certificate names the breach.
-        pytest.xfail(f"starved of iterations, the speed limit broke: {report.max_speed_mps:.3f} m/s")
+    assert not report.on_beat and set(report.counts) == {"waypoint"}, report.counts
 

@@ -295,3 +295,23 @@ def test_a_drone_that_finds_no_new_plan_keeps_its_previous_one():
     blocked = _hover_problem(settings, start[0], start[0] + [0.1, 0.0, 0.0])
     result, level, _ = _solve_with_fallbacks(data, rushed, blocked, blocked.track)
     assert not bool(result.converged) and float(result.residuals[5]) > 1.0
+
+
+def test_a_drone_stuck_at_the_last_step_spends_fewer_iterations_and_still_gets_free():
+    """A drone that kept its previous plan at the last step gets filter.STUCK_ITERATIONS per
+    attempt: blocked (a neighbour sits on it), its four attempts cost 4 × 60 iterations, not
+    4 × 600; free again, its first attempt converges as before."""
+    from swarmgpt.safety.filter import FALLBACK_HOLD, STUCK_ITERATIONS, _solve_with_fallbacks
+
+    start = np.array([[0.0, 0.0, 1.0], [0.0, 2.0, 1.0]])
+    settings = solver_settings(SwarmConfig(positions=start, arena=arena_for(start)))
+    data = type(build_horizon(settings))(*(jnp.asarray(a) for a in build_horizon(settings)))
+    no_beat = jnp.zeros(settings.max_waypoints, bool)
+    blocked = _hover_problem(settings, start[0], start[0] + [0.1, 0.0, 0.0])._replace(wp_mask=no_beat)
+    attempts = FALLBACK_HOLD + 1
+    for stuck, budget in ((False, settings.max_iterations), (True, STUCK_ITERATIONS)):
+        result, _, spent = _solve_with_fallbacks(data, settings, blocked, blocked.track, jnp.asarray(stuck))
+        assert not bool(result.converged) and int(spent) == attempts * budget
+    free = _hover_problem(settings, start[0], start[1])._replace(wp_mask=no_beat)
+    result, level, spent = _solve_with_fallbacks(data, settings, free, free.track, jnp.asarray(True))
+    assert bool(result.converged) and int(level) == 0 and int(spent) <= STUCK_ITERATIONS

@@ -16,13 +16,16 @@ only spend its iterations failing: it is cut short after ``SEED_ITERATIONS``, en
 level 1 (starting level 1 from the previous plan instead cost beats: on the 200-drone spin the
 mean beat miss grew from 0.21 m to 0.25 m). Every fallback iterates from the best plan of the
 attempt before it (which has already worked its way around the neighbours: it converges in far
-fewer iterations than from the old plan) and returns its best iterate, counting from the
-drone's previous plan, so a fallback (which has no waypoint equalities) returns the previous
-plan, which every neighbour planned around, whenever that still meets every flight constraint
-and nothing better was found.
+fewer iterations than from the old plan), with the penalty already high
+(``FALLBACK_RHO_START``: from the usual ρ = 1 it would first undo that progress), and returns
+its best iterate, counting from the drone's previous plan, so a fallback (which has no waypoint
+equalities) returns the previous plan, which every neighbour planned around, whenever that
+still meets every flight constraint and nothing better was found.
 No plan is committed that breaks a limit on its committed rows (the first intervals, which the
 next solves can no longer change) when the previous plan keeps them: the drone then keeps its
-previous plan (level 4), late rather than unsafe. The certificate (:func:`swarmgpt.safety.certify`)
+previous plan (level 4), late rather than unsafe; at the next step its attempts get
+``STUCK_ITERATIONS`` each (a drone stuck in a crowd stays stuck for steps, and spent every
+attempt's whole budget each time). The certificate (:func:`swarmgpt.safety.certify`)
 decides whether the result is safe.
 
 The state of the filter is data (:class:`FilterState`), a step is a pure jitted function of it,
@@ -53,12 +56,27 @@ FALLBACK_HOLD = 3
 #: No attempt kept every limit on its committed rows: the drone keeps its previous plan.
 KEPT_PREVIOUS = 4
 #: Iterations of a solve as asked whose beats are out of reach (it only seeds level 1). On the
-#: 200-drone spin: 20 / 50 / 150 / 600 iterations gave 95.1 / 97.7 / 110.7 / 174.2 iterations
-#: per solve and mean beat misses of 0.219 / 0.220 / 0.215 / 0.210 m.
-SEED_ITERATIONS = 50
+#: 200-drone spin (with FALLBACK_RHO_START): 1 / 5 / 10 / 20 / 50 iterations gave 35.9 / 30.9 /
+#: 33.4 / 36.1 / 41.6 iterations per solve and mean beat misses of 0.181 / 0.087 / 0.088 / 0.096 /
+#: 0.104 m.
+SEED_ITERATIONS = 10
+#: The penalty ρ a fallback starts from. A fallback iterates from the attempt before it, already
+#: near every limit: from ``rho_start`` (1) it first spends some 50 iterations ramping ρ up again,
+#: loosening what that attempt had tightened. On the 200-drone spin (50 seed iterations), fallbacks
+#: from ρ = 1 / 1e3 / 1e4 gave 52.4 / 41.6 / 40.8 iterations per solve (271 / 216 / 211 per
+#: level-1 solve) and mean beat misses of 0.184 / 0.104 / 0.106 m. A solve as asked, from the
+#: shifted previous plan, is faster from ρ = 1 (from 1e4 it took 30.1 iterations, not 9.4).
+FALLBACK_RHO_START = 1e3
 #: Share of the soft-waypoint weight at fallback 2: a pull weak enough to give way to neighbours
 #: where the full pull (fallback 1) finds no feasible plan, strong enough to keep approaching.
 SLOW_WAYPOINT_PULL = 0.1
+#: Iterations per attempt for a drone that kept its previous plan at the last step. Such a drone
+#: is stuck in a crowd for steps on end, every attempt running out of iterations; when it gets
+#: free, its first attempt converged in 54–69 iterations (the 64-drone mirror, the 8-drone
+#: crossing), and a fallback from there in about 25. 60 / 150 / 600: 64.1 / 66.1 / 76.5 iterations
+#: per solve on the 8-drone crossing, 57.3 / 58.2 / 62.7 on the 64-drone mirror, beats and
+#: certificates unchanged.
+STUCK_ITERATIONS = 60
 
 Progress = Callable[[int, int], None]
 
@@ -68,13 +86,15 @@ class FilterState(NamedTuple):
 
     x: flown state per axis [p, v], shape (N, 3, 2). pin: p_ref, ṗ_ref, p̈_ref the next plan must
     start with, (N, 3, 3). warm: shifted previous plan's coefficients, (N, 3, 11). plans: every
-    drone's predicted knots for this step, (N, 3, K+1), m.
+    drone's predicted knots for this step, (N, 3, K+1), m. kept: the drone kept its previous
+    plan at the last step (no attempt kept the limits), (N,), bool.
     """
 
     x: jax.Array
     pin: jax.Array
     warm: jax.Array
     plans: jax.Array
+    kept: jax.Array
 
 
 class StepInputs(NamedTuple):
@@ -121,7 +141,7 @@ def initial_state(data: HorizonData, positions: np.ndarray, first_track: np.ndar
     # A constant polynomial has every Bernstein coefficient equal to the constant.
     warm = np.repeat(positions[:, :, None], 11, axis=2)
     plans = np.concatenate([positions[:, :, None], first_track], axis=2)
-    return FilterState(*(jnp.asarray(a) for a in (x, pin, warm, plans)))
+    return FilterState(*(jnp.asarray(a) for a in (x, pin, warm, plans, np.zeros(n, dtype=bool))))
 
 
 def select_neighbours(plans: jax.Array, track: jax.Array,
@@ -186,13 +206,18 @@ def _attempt(data: HorizonData, settings: SolverSettings, problem: DroneProblem,
     hold = jnp.repeat(problem.x0[:, :1], settings.horizon, axis=1)
     track = jnp.where(level == 2, slow, jnp.where(level == FALLBACK_HOLD, hold, problem.track))
     pull = jnp.where(level == 1, 1.0, jnp.where(level == 2, SLOW_WAYPOINT_PULL, 0.0))
+    fallback_rho = float(np.clip(FALLBACK_RHO_START, settings.rho_start, settings.rho_max))
+    rho = jnp.where(level == 0, settings.rho_start, fallback_rho)
     return solve(data, problem._replace(wp_mask=problem.wp_mask & (level == 0),
                                         wp_soft=problem.wp_mask * pull, track=track), settings, start,
-                 iterations)
+                 iterations, rho)
 
 
-def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
+def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow, stuck=False):
     """Returns the plan to commit, its fallback level and the iterations spent on all attempts.
+
+    A drone ``stuck`` (it kept its previous plan at the last step) gets ``STUCK_ITERATIONS``
+    per attempt, not ``settings.max_iterations``.
 
     The plan is the first converged attempt that keeps every limit on its committed rows
     (:func:`swarmgpt.safety.solver.plan_violation`), else the best-scoring attempt that does.
@@ -207,8 +232,9 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
     # worked its way towards the beats within the limits, is a better start for the pull
     # than the previous plan), but it is cut short: the seed is good long before it would fail.
     reachable = ~jnp.any(waypoints_out_of_reach(data, problem, settings))
-    budget = jnp.where(reachable, settings.max_iterations, min(SEED_ITERATIONS, settings.max_iterations))
-    first = _attempt(data, settings, problem, slow, 0, iterations=budget)
+    budget = jnp.where(stuck, min(STUCK_ITERATIONS, settings.max_iterations), settings.max_iterations)
+    first = _attempt(data, settings, problem, slow, 0,
+                     iterations=jnp.where(reachable, budget, min(SEED_ITERATIONS, settings.max_iterations)))
     first_ok = keeps_limits(first)
 
     def not_done(carry):
@@ -218,7 +244,7 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow):
     def next_level(carry):
         best, ok, level, used, spent = carry
         level = level + 1
-        trial = _attempt(data, settings, problem, slow, level, best.zeta)
+        trial = _attempt(data, settings, problem, slow, level, best.zeta, budget)
         trial_ok = keeps_limits(trial)
         take = jnp.where(trial_ok == ok, trial.converged | (trial.score < best.score), trial_ok)
         best = jax.tree_util.tree_map(lambda a, b: jnp.where(take, a, b), trial, best)
@@ -252,7 +278,8 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
             wp_target=inputs.wp_target[r], wp_mask=inputs.wp_mask[r],
             wp_soft=jnp.zeros_like(inputs.wp_mask[r]), nb_knots=plans[index[r]],
             nb_mask=mask[r], warm=state.warm[r])
-        result, level, spent = _solve_with_fallbacks(data, settings, problem, inputs.slow[r])
+        result, level, spent = _solve_with_fallbacks(data, settings, problem, inputs.slow[r],
+                                                     state.kept[r])
         plans = plans.at[r].set(result.knots)
         return plans, (result.zeta, result.converged, result.score, level, spent, result.residuals)
 
@@ -267,7 +294,8 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
         x=x_next,
         pin=jnp.einsum("dz,naz->nad", data.pin_next, zeta),
         warm=jnp.einsum("zy,nay->naz", data.shift, zeta),
-        plans=shifted)
+        plans=shifted,
+        kept=level == KEPT_PREVIOUS)
     stats = StepStats(applied=applied, position=x_next[:, :, 0], iterations=spent,
                       converged=converged, score=score, fallback=level, crowded=crowded, residuals=residuals)
     return next_state, stats

@@ -399,10 +399,10 @@ def prepare(data: HorizonData, problem: DroneProblem, settings: SolverSettings) 
 
 
 def initial_iterate(data: HorizonData, problem: DroneProblem, settings: SolverSettings,
-                    ctx: SolveContext, start: jax.Array | None = None) -> Iterate:
+                    ctx: SolveContext, start: jax.Array | None = None, rho_start=None) -> Iterate:
     """The warm start: η from ``start`` (3, 11), by default the shifted previous plan,
-    auxiliaries projected, multipliers 0. The best iterate so far is the shifted previous plan
-    (see :func:`solve`)."""
+    auxiliaries projected, multipliers 0, ρ from ``rho_start`` (default ``settings.rho_start``).
+    The best iterate so far is the shifted previous plan (see :func:`solve`)."""
     def at(zeta):
         eta = (zeta - ctx.zeta_pinned) @ data.null
         values = _values(jnp.einsum("asbn,an->asb", ctx.rows, eta), ctx, settings)
@@ -412,7 +412,8 @@ def initial_iterate(data: HorizonData, problem: DroneProblem, settings: SolverSe
     residuals0, _ = _relative_residuals(values0, aux0, values0.rows[:, _KNOTS], ctx, settings)
     eta_start, values_start, aux_start = (eta0, values0, aux0) if start is None else at(start)
     return Iterate(eta=eta_start, aux=aux_start, lam=jax.tree_util.tree_map(jnp.zeros_like, values0),
-                   rho=jnp.asarray(settings.rho_start), iteration=jnp.asarray(0),
+                   rho=jnp.asarray(settings.rho_start if rho_start is None else rho_start, dtype=float),
+                   iteration=jnp.asarray(0),
                    score=jnp.max(residuals0), step=jnp.asarray(jnp.inf), knots=values_start.rows[:, _KNOTS],
                    best_eta=eta0, best_residuals=residuals0)
 
@@ -455,11 +456,13 @@ def _knots(data: HorizonData, ctx: SolveContext, eta):
 
 
 def solve(data: HorizonData, problem: DroneProblem, settings: SolverSettings,
-          start: jax.Array | None = None, iterations: jax.Array | int | None = None) -> SolveResult:
+          start: jax.Array | None = None, iterations: jax.Array | int | None = None,
+          rho_start: jax.Array | float | None = None) -> SolveResult:
     """Solve one drone's horizon problem; returns the best iterate found, the shifted previous
     plan if none beats it. Iterates start from ``start`` (3, 11) (default that plan): a fallback
     starts where the attempt before it got to, which is nearer its answer than the old plan.
-    At most ``iterations`` iterations (default ``settings.max_iterations``; may be traced)."""
+    At most ``iterations`` iterations (default ``settings.max_iterations``; may be traced), with
+    the penalty from ``rho_start`` (default ``settings.rho_start``; may be traced)."""
     ctx = prepare(data, problem, settings)
     limit = settings.max_iterations if iterations is None else iterations
 
@@ -468,7 +471,7 @@ def solve(data: HorizonData, problem: DroneProblem, settings: SolverSettings,
         return ~settled & (it.iteration < limit)
 
     final = jax.lax.while_loop(keep_going, lambda it: am_iteration(data, problem, settings, ctx, it),
-                               initial_iterate(data, problem, settings, ctx, start))
+                               initial_iterate(data, problem, settings, ctx, start, rho_start))
     zeta = ctx.zeta_pinned + final.best_eta @ data.null.T
     score = jnp.max(final.best_residuals)
     return SolveResult(zeta=zeta, knots=_knots(data, ctx, final.best_eta), iterations=final.iteration,
