@@ -118,15 +118,50 @@ def test_the_filter_cuts_a_solve_short_whose_beat_is_out_of_reach():
     settings = dataclasses.replace(settings, max_iterations=400)
     here = np.array([0.0, 0.0, 5.0])
     far = _problem(settings, here, np.zeros(3), 3.0, here + [settings.v_max * 3.0 + 0.2, 0.0, 0.0])
-    result, level, spent = _solve_with_fallbacks(data, settings, far, far.track)
+    result, level, spent, _ = _solve_with_fallbacks(data, settings, far, far.track)
     assert int(level) == 1 and bool(result.converged)
     assert SEED_ITERATIONS < int(spent) < settings.max_iterations
     asked = solve(data, far, settings)
     assert int(asked.iterations) == settings.max_iterations and not bool(asked.converged)
     # A beat in reach gets the whole budget: the same problem, 1 m away.
     near = far._replace(wp_target=far.wp_target.at[0, 0].set(here[0] + 1.0))
-    result, level, spent = _solve_with_fallbacks(data, settings, near, near.track)
+    result, level, spent, _ = _solve_with_fallbacks(data, settings, near, near.track)
     assert int(level) == 0 and bool(result.converged)
+
+
+def test_a_lone_drone_that_missed_its_beat_asks_again_for_fewer_iterations():
+    """From rest, a beat v_max·3 s − 0.8 m away in 3 s is out of reach (the acceleration limit
+    rules it out) but the bound cannot prove it: the solve as asked spends its whole budget and
+    the drone, alone, is flagged ``unreached``. Asked again at the next step it gets
+    UNREACHED_ITERATIONS and falls back, still flying for the beat. A beat in reach still converges
+    as asked within them, and a drone with a neighbour in its slots is never flagged (the
+    neighbour may be what kept it from the beat)."""
+    from swarmgpt.safety.filter import UNREACHED_ITERATIONS, _solve_with_fallbacks
+
+    settings, data = _setup()
+    settings = dataclasses.replace(settings, max_iterations=400)
+    solve_jit = jax.jit(lambda problem, unreached: _solve_with_fallbacks(data, settings, problem, problem.track,
+                                                                       False, unreached))
+    here = np.array([0.0, 0.0, 5.0])
+    late = _problem(settings, here, np.zeros(3), 3.0, here + [settings.v_max * 3.0 - 0.8, 0.0, 0.0])
+    assert not np.any(np.asarray(waypoints_out_of_reach(data, late, settings)))
+    result, level, spent, unreached = solve_jit(late, False)
+    assert int(level) == 1 and bool(result.converged) and bool(unreached)
+    assert int(spent) > settings.max_iterations
+    again, level, spent_again, unreached = solve_jit(late, True)
+    assert int(level) == 1 and bool(again.converged) and bool(unreached)
+    assert int(spent_again) <= int(spent) - (settings.max_iterations - UNREACHED_ITERATIONS)
+    # Still flying for the beat, 4.1 m away: 0.28 m short of it, 0.15 m with the whole budget as
+    # a seed. Over a show the drone asks again every step; bench/suite.py measures the misses.
+    miss = float(jnp.abs(again.knots @ late.wp_rows[0] - late.wp_target[:, 0]).max())
+    assert miss < 0.1 * (settings.v_max * 3.0 - 0.8)
+    near = late._replace(wp_target=late.wp_target.at[0, 0].set(here[0] + 1.0))
+    result, level, spent, unreached = solve_jit(near, True)
+    assert int(level) == 0 and bool(result.converged) and not bool(unreached)
+    assert int(spent) <= UNREACHED_ITERATIONS
+    far_neighbour = jnp.asarray(np.repeat((here + [0.0, 10.0, 0.0])[None, :, None], settings.horizon + 1, axis=2))
+    crowded = late._replace(nb_knots=far_neighbour, nb_mask=jnp.asarray([True]))
+    assert not bool(solve_jit(crowded, False)[3])
 
 
 def test_a_horizon_too_short_for_the_bound_skips_nothing():

@@ -209,3 +209,21 @@ def test_a_solve_starved_of_iterations_makes_drones_late_never_unsafe(iterations
     # Late, and the certificate says so: the beats it missed are named.
     assert not report.on_beat and set(report.counts) == {"waypoint"}, report.counts
 
+
+
+@pytest.mark.parametrize("slots", [3, 4])
+def test_a_crowd_larger_than_the_neighbour_slots_is_certified(slots):
+    """12 drones through one point with 3 or 4 neighbour slots: half the solves have more near
+    drones before them than slots, so a drone may not constrain the one it is about to pass.
+    Its plan is checked against every drone on the rows it commits, and solved again with the
+    ones it came too near of in its first slots. (Without that second solve, filter.MAX_SOLVES = 1:
+    8 collisions and a minimum scaled distance of 0.712 with 3 slots, 1 collision at 0.961 with
+    4; with it, 1.056 and 1.074.)"""
+    reference = scenes.antipodal_swap(12, 1.5, 1.2, 3.0)
+    start = reference.pos[:, 0]
+    config = SwarmConfig(positions=start, arena=arena_for(np.concatenate([start, reference.waypoint_pos.reshape(-1, 3)])),
+                         radii=(0.125, 0.125, 0.3)).with_filter(max_neighbours=slots)
+    trajectories, report = _filter_and_certify(reference, config)
+    assert trajectories.crowded.mean() > 0.4
+    _assert_certified(report)
+    assert report.certified

@@ -283,7 +283,7 @@ def test_a_drone_that_finds_no_new_plan_keeps_its_previous_one():
     # One iteration cannot reach the beat, nor pull towards it within the limits: the soft
     # fallback returns the previous plan (the same polynomial, the hover it flies).
     rushed = dataclasses.replace(settings, max_iterations=1)
-    result, level, _ = _solve_with_fallbacks(data, rushed, problem, problem.track)
+    result, level, _, _ = _solve_with_fallbacks(data, rushed, problem, problem.track)
     assert int(level) == 1 and bool(result.converged)
     np.testing.assert_allclose(np.asarray(result.zeta), np.asarray(problem.warm), atol=1e-12)
     np.testing.assert_allclose(np.asarray(result.knots), np.repeat(start[0][:, None], settings.horizon + 1, 1),
@@ -293,7 +293,7 @@ def test_a_drone_that_finds_no_new_plan_keeps_its_previous_one():
     assert bool(moving.converged) and float(moving.knots[0, -1]) > start[0, 0] + 1.0
     # A previous plan that a neighbour now sits on is not passed off as feasible.
     blocked = _hover_problem(settings, start[0], start[0] + [0.1, 0.0, 0.0])
-    result, level, _ = _solve_with_fallbacks(data, rushed, blocked, blocked.track)
+    result, level, _, _ = _solve_with_fallbacks(data, rushed, blocked, blocked.track)
     assert not bool(result.converged) and float(result.residuals[5]) > 1.0
 
 
@@ -310,8 +310,8 @@ def test_a_drone_stuck_at_the_last_step_spends_fewer_iterations_and_still_gets_f
     blocked = _hover_problem(settings, start[0], start[0] + [0.1, 0.0, 0.0])._replace(wp_mask=no_beat)
     attempts = FALLBACK_HOLD + 1
     for stuck, budget in ((False, settings.max_iterations), (True, STUCK_ITERATIONS)):
-        result, _, spent = _solve_with_fallbacks(data, settings, blocked, blocked.track, jnp.asarray(stuck))
+        result, _, spent, _ = _solve_with_fallbacks(data, settings, blocked, blocked.track, jnp.asarray(stuck))
         assert not bool(result.converged) and int(spent) == attempts * budget
     free = _hover_problem(settings, start[0], start[1])._replace(wp_mask=no_beat)
-    result, level, spent = _solve_with_fallbacks(data, settings, free, free.track, jnp.asarray(True))
+    result, level, spent, _ = _solve_with_fallbacks(data, settings, free, free.track, jnp.asarray(True))
     assert bool(result.converged) and int(level) == 0 and int(spent) <= STUCK_ITERATIONS

@@ -4,6 +4,11 @@ At each control step k every drone solves its horizon problem (:mod:`swarmgpt.sa
 against its neighbours' latest predictions. Drones are visited in order inside one step
 (Gauss–Seidel): drone r sees the fresh plans of drones < r and the shifted plans of drones > r, so
 every constrained pair was checked against the other drone's current plan by the later drone.
+A drone constrains at most ``max_neighbours``; in a crowd with more near drones than that
+(``crowded``), its plan is checked on the rows it commits against the drones near there (up to
+``CHECKED_NEIGHBOURS`` × ``max_neighbours`` of them), and where it comes too near one it did
+not constrain it is solved once more with those drones in its first slots (the plan kept is the
+one clearer of them), so a crowd leaves no pair unchecked where it is about to be flown.
 Only the first reference of each plan is sent; it was fixed by the continuity constraint one
 step earlier, so the flown state x_{k+1} = A x_k + B u_k never depends on a solve that has not
 happened yet.
@@ -25,7 +30,9 @@ No plan is committed that breaks a limit on its committed rows (the first interv
 next solves can no longer change) when the previous plan keeps them: the drone then keeps its
 previous plan (level 4), late rather than unsafe; at the next step its attempts get
 ``STUCK_ITERATIONS`` each (a drone stuck in a crowd stays stuck for steps, and spent every
-attempt's whole budget each time). The certificate (:func:`swarmgpt.safety.certify`)
+attempt's whole budget each time), and a drone whose solve as asked failed with no neighbour
+to constrain (its own limits kept it from its beats, not provably) gets
+``UNREACHED_ITERATIONS`` for the next one. The certificate (:func:`swarmgpt.safety.certify`)
 decides whether the result is safe.
 
 The state of the filter is data (:class:`FilterState`), a step is a pure jitted function of it,
@@ -77,6 +84,20 @@ SLOW_WAYPOINT_PULL = 0.1
 #: per solve on the 8-drone crossing, 57.3 / 58.2 / 62.7 on the 64-drone mirror, beats and
 #: certificates unchanged.
 STUCK_ITERATIONS = 60
+#: Iterations of the solve as asked for a drone whose solve as asked failed at the last step with
+#: no neighbour to constrain: its own limits kept it from its beats, which the reach bound (sound,
+#: not sharp) did not prove, and the same beats, one step nearer, are as far out of reach. On the
+#: 200-drone spin at the small envelope such solves ran their 600 iterations 647 times, 75 % of
+#: all iterations; with 60: 17.8 iterations per solve, not 39.6, mean beat miss 0.076 m as before.
+#: (Drones deflected by neighbours are left out: with them, the 12-drone crossing missed a beat.)
+UNREACHED_ITERATIONS = 60
+#: Solves per drone and step: one with the neighbours :func:`select_neighbours` chose and, only
+#: where that plan comes within the envelope of a drone it did not constrain on the rows it
+#: commits (a crowd with more near drones than slots), one more with those drones in its slots.
+MAX_SOLVES = 2
+#: The plan is checked against the drones whose committed rows came within ``neighbour_factor``
+#: of its own at the start of the step, at most this many times ``max_neighbours`` of them.
+CHECKED_NEIGHBOURS = 3
 
 Progress = Callable[[int, int], None]
 
@@ -87,7 +108,9 @@ class FilterState(NamedTuple):
     x: flown state per axis [p, v], shape (N, 3, 2). pin: p_ref, ṗ_ref, p̈_ref the next plan must
     start with, (N, 3, 3). warm: shifted previous plan's coefficients, (N, 3, 11). plans: every
     drone's predicted knots for this step, (N, 3, K+1), m. kept: the drone kept its previous
-    plan at the last step (no attempt kept the limits), (N,), bool.
+    plan at the last step (no attempt kept the limits), (N,), bool. unreached: its solve as
+    asked failed at the last step with no neighbour to constrain (its own limits ruled the beats
+    out), (N,), bool.
     """
 
     x: jax.Array
@@ -95,6 +118,7 @@ class FilterState(NamedTuple):
     warm: jax.Array
     plans: jax.Array
     kept: jax.Array
+    unreached: jax.Array
 
 
 class StepInputs(NamedTuple):
@@ -141,7 +165,8 @@ def initial_state(data: HorizonData, positions: np.ndarray, first_track: np.ndar
     # A constant polynomial has every Bernstein coefficient equal to the constant.
     warm = np.repeat(positions[:, :, None], 11, axis=2)
     plans = np.concatenate([positions[:, :, None], first_track], axis=2)
-    return FilterState(*(jnp.asarray(a) for a in (x, pin, warm, plans, np.zeros(n, dtype=bool))))
+    return FilterState(*(jnp.asarray(a) for a in (x, pin, warm, plans, np.zeros(n, dtype=bool),
+                                                   np.zeros(n, dtype=bool))))
 
 
 def select_neighbours(plans: jax.Array, track: jax.Array,
@@ -156,7 +181,8 @@ def select_neighbours(plans: jax.Array, track: jax.Array,
     A pair is safe when the later drone of the two (Gauss–Seidel order) constrains the earlier
     one, whose fresh plan it sees; the earlier drone only sees the later one's previous plan. So
     each drone spends its slots on the drones before it first: every pair is checked unless more
-    than ``max_neighbours`` near drones come before one drone (``crowded`` then says so).
+    than ``max_neighbours`` near drones come before one drone (``crowded`` then says so, and
+    :func:`filter_step` checks that drone's plan against every drone where it commits).
 
     Args:
         plans: predicted knots 0 … K, shape (N, 3, K+1), m.
@@ -190,7 +216,7 @@ def select_neighbours(plans: jax.Array, track: jax.Array,
     before = jnp.arange(n)[None, :] < jnp.arange(n)[:, None]  # [r, j]: j solves before r
     # Near drones before r rank first (by distance), then near ones after r, then the rest.
     rank = jnp.where(near, jnp.minimum(planned, near2) + jnp.where(before, 0.0, 2 * near2), jnp.inf)
-    _, index = jax.lax.top_k(-rank, m)
+    index = smallest(rank, m)
     mask = jnp.take_along_axis(near, index, axis=1)
     return index, mask, jnp.sum(near & before, axis=1) > m
 
@@ -213,11 +239,14 @@ def _attempt(data: HorizonData, settings: SolverSettings, problem: DroneProblem,
                  iterations, rho)
 
 
-def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow, stuck=False):
-    """Returns the plan to commit, its fallback level and the iterations spent on all attempts.
+def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow, stuck=False, unreached=False):
+    """Returns the plan to commit, its fallback level, the iterations spent on all attempts and
+    whether the solve as asked failed with no neighbour to constrain (``unreached`` at the next
+    step).
 
     A drone ``stuck`` (it kept its previous plan at the last step) gets ``STUCK_ITERATIONS``
-    per attempt, not ``settings.max_iterations``.
+    per attempt, not ``settings.max_iterations``; a drone whose beats were ``unreached`` at the
+    last step gets ``UNREACHED_ITERATIONS`` for its solve as asked.
 
     The plan is the first converged attempt that keeps every limit on its committed rows
     (:func:`swarmgpt.safety.solver.plan_violation`), else the best-scoring attempt that does.
@@ -233,8 +262,9 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow, stuck=Fal
     # than the previous plan), but it is cut short: the seed is good long before it would fail.
     reachable = ~jnp.any(waypoints_out_of_reach(data, problem, settings))
     budget = jnp.where(stuck, min(STUCK_ITERATIONS, settings.max_iterations), settings.max_iterations)
+    as_asked = jnp.where(unreached, jnp.minimum(budget, UNREACHED_ITERATIONS), budget)
     first = _attempt(data, settings, problem, slow, 0,
-                     iterations=jnp.where(reachable, budget, min(SEED_ITERATIONS, settings.max_iterations)))
+                     iterations=jnp.where(reachable, as_asked, min(SEED_ITERATIONS, settings.max_iterations)))
     first_ok = keeps_limits(first)
 
     def not_done(carry):
@@ -264,27 +294,141 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow, stuck=Fal
         return jax.tree_util.tree_map(lambda a, b: jnp.where(keep, a, b), previous, best), keep
 
     result, keep = jax.lax.cond(ok, lambda best: (best, jnp.asarray(False)), previous_if_better, best)
-    return result, jnp.where(keep, KEPT_PREVIOUS, used), spent
+    alone = ~jnp.any(problem.nb_mask)
+    return result, jnp.where(keep, KEPT_PREVIOUS, used), spent, ~first.converged & alone
+
+
+def _empty_result(data: HorizonData) -> SolveResult:
+    """A SolveResult of the right shapes, to start a loop that keeps the best of its solves."""
+    knots = data.P_eta.shape[1]
+    return SolveResult(zeta=jnp.zeros((3, data.null.shape[0])), knots=jnp.zeros((3, knots)),
+                       iterations=jnp.asarray(0), converged=jnp.asarray(False), score=jnp.asarray(jnp.inf),
+                       residuals=jnp.zeros(6))
+
+
+def committed_candidates(committed: jax.Array, count: int, settings: SolverSettings) -> tuple[jax.Array, jax.Array]:
+    """For every drone, the drones whose committed rows come within ``neighbour_factor`` of its
+    own (Θ′-scaled, at the same row): at most ``count`` of them, in index order.
+
+    Args:
+        committed: every drone's positions on the committed rows, shape (N, 3, Rc), m.
+
+    Returns:
+        index (N, count) and valid (N, count) (the real entries).
+    """
+    n = committed.shape[0]
+
+    def closer(best, rows):
+        return jnp.minimum(best, jnp.sum((rows[:, None, :] - rows[None, :, :]) ** 2, axis=-1)), None
+
+    scaled = jnp.moveaxis(committed, 2, 0) / jnp.asarray(settings.theta)  # (Rc, N, 3)
+    best, _ = jax.lax.scan(closer, jnp.full((n, n), jnp.inf), scaled)
+    near = (best < settings.neighbour_factor**2) & ~jnp.eye(n, dtype=bool)
+    index = jax.vmap(lambda row: jnp.nonzero(row, size=count, fill_value=0)[0])(near)
+    return index, jnp.arange(count)[None, :] < jnp.sum(near, axis=1)[:, None]
+
+
+def smallest(values: jax.Array, k: int) -> jax.Array:
+    """Indices of the ``k`` smallest entries of each row of ``values`` (N, J), smallest first,
+    ties by index: ``lax.top_k(-values, k)[1]`` as k passes of argmin, which on a CPU is 5× faster
+    for k ≪ J (200 × 200, k = 10: 0.9 ms, not 4.6). Non-finite entries come last."""
+    rows = jnp.arange(values.shape[0])
+    # Picked entries become inf, above every unpicked one (non-finite ones become the largest
+    # finite number), so no index is picked twice.
+    start = jnp.where(jnp.isfinite(values), values, jnp.finfo(values.dtype).max)
+
+    def pick(remaining, _):
+        column = jnp.argmin(remaining, axis=1)
+        return remaining.at[rows, column].set(jnp.inf), column
+
+    return jax.lax.scan(pick, start, None, length=k)[1].T
+
+
+def slots_with(conflicts: jax.Array, slots: jax.Array, mask: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """New neighbour slots for a drone: the checked drones in ``conflicts`` (C,) (the scaled
+    distance where one came too near unconstrained, inf elsewhere) first, nearest first, then
+    the constrained neighbours of ``slots``/``mask`` (M,), in their order. Slots are positions in
+    the drone's pool: its M neighbours, then its C checked drones.
+
+    Returns:
+        slots (M,) and mask (M,).
+    """
+    m = slots.shape[0]
+    # Conflicts are scaled distances below 1: shifted below every slot position.
+    key = jnp.concatenate([conflicts - 2.0, jnp.where(mask, jnp.arange(m, dtype=float), jnp.inf)])
+    chosen = smallest(key[None], m)[0]
+    return jnp.concatenate([m + jnp.arange(conflicts.shape[0]), slots])[chosen], jnp.isfinite(key[chosen])
 
 
 def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
                 inputs: StepInputs) -> tuple[FilterState, StepStats]:
     """One control step for the whole swarm (pure; jit with ``settings`` static)."""
     index, mask, crowded = select_neighbours(state.plans, inputs.track, settings)
+    n, m = state.x.shape[0], index.shape[1]
+    theta = jnp.asarray(settings.theta)[None, :, None]
+    too_near = 1.0 - settings.tol_collision
+    count = min(n - 1, CHECKED_NEIGHBOURS * m)
+    # A step with no crowded drone checks none (below), so it needs no candidates.
+    checked, checked_valid = jax.lax.cond(
+        jnp.any(crowded), lambda plans: committed_candidates(jnp.einsum("nak,ck->nac", plans, data.committed_pos),
+                                                           count, settings),
+        lambda plans: (jnp.zeros((n, count), int), jnp.zeros((n, count), bool)), state.plans)
 
     def one_drone(plans, r):
-        problem = DroneProblem(
+        candidates, valid = checked[r], checked_valid[r]
+        # Everything the solves need, gathered once: a loop that read the swarm's arrays would
+        # copy them at every drone.
+        pool = jnp.concatenate([index[r], candidates])  # neighbour slots index this
+        pool_knots = plans[pool]
+        asked = DroneProblem(
             x0=state.x[r], pin=state.pin[r], track=inputs.track[r], wp_rows=inputs.wp_rows,
             wp_target=inputs.wp_target[r], wp_mask=inputs.wp_mask[r],
-            wp_soft=jnp.zeros_like(inputs.wp_mask[r]), nb_knots=plans[index[r]],
-            nb_mask=mask[r], warm=state.warm[r])
-        result, level, spent = _solve_with_fallbacks(data, settings, problem, inputs.slow[r],
-                                                     state.kept[r])
-        plans = plans.at[r].set(result.knots)
-        return plans, (result.zeta, result.converged, result.score, level, spent, result.residuals)
+            wp_soft=jnp.zeros_like(inputs.wp_mask[r]), nb_knots=pool_knots[:m], nb_mask=mask[r],
+            warm=state.warm[r])
+        slow, kept, unreached_before, check = inputs.slow[r], state.kept[r], state.unreached[r], crowded[r]
 
-    n = state.x.shape[0]
-    plans, (zeta, converged, score, level, spent, residuals) = jax.lax.scan(one_drone, state.plans, jnp.arange(n))
+        def conflicts_of(knots, slots, slot_mask):
+            """Scaled distance to each checked drone that comes too near unconstrained, (C,), inf
+            elsewhere, and the smallest to any checked drone."""
+            near = pool_knots[m:] @ data.committed_pos.T
+            own = knots @ data.committed_pos.T
+            clearance = jnp.min(jnp.linalg.norm((near - own[None]) / theta, axis=1), axis=1)
+            clearance = jnp.where(valid, clearance, jnp.inf)
+            constrained = jnp.any((candidates[:, None] == pool[slots][None, :]) & slot_mask[None, :], axis=1)
+            return jnp.where((clearance < too_near) & ~constrained, clearance, jnp.inf), jnp.min(clearance)
+
+        def solve_once(loop):
+            tries, slots, slot_mask, _, best, best_clearance, spent = loop
+            problem = asked._replace(nb_knots=pool_knots[slots], nb_mask=slot_mask)
+            result, level, used, unreached = _solve_with_fallbacks(data, settings, problem, slow, kept,
+                                                                   unreached_before)
+            # Only a crowded drone may have left a near drone out of its slots.
+            conflicts, clearance = jax.lax.cond(
+                check, conflicts_of, lambda *_: (jnp.full(candidates.shape, jnp.inf), jnp.asarray(jnp.inf)),
+                result.knots, slots, slot_mask)
+            # The retry may give up a slot its first solve needed: the plan kept is the one
+            # that keeps clear of the drones checked by the larger margin.
+            better = (tries == 0) | (clearance > best_clearance)
+            best = jax.tree_util.tree_map(lambda a, b: jnp.where(better, a, b), (result, level, unreached), best)
+            slots, slot_mask = jax.lax.cond(jnp.any(jnp.isfinite(conflicts)), slots_with,
+                                            lambda conflicts, slots, slot_mask: (slots, slot_mask),
+                                            conflicts, slots, slot_mask)
+            return (tries + 1, slots, slot_mask, conflicts, best, jnp.where(better, clearance, best_clearance),
+                    spent + used)
+
+        def unsettled(loop):
+            tries, conflicts = loop[0], loop[3]
+            return (tries == 0) | ((tries < MAX_SOLVES) & jnp.any(jnp.isfinite(conflicts)))
+
+        placeholder = (_empty_result(data), jnp.asarray(0), jnp.asarray(False))
+        start = (jnp.asarray(0), jnp.arange(m), mask[r], jnp.full(candidates.shape, jnp.inf), placeholder,
+                 jnp.asarray(-jnp.inf), jnp.asarray(0))
+        _, _, _, _, (result, level, unreached), _, spent = jax.lax.while_loop(unsettled, solve_once, start)
+        return plans.at[r].set(result.knots), (result.zeta, result.converged, result.score, level, spent,
+                                               result.residuals, unreached)
+
+    plans, (zeta, converged, score, level, spent, residuals, unreached) = jax.lax.scan(
+        one_drone, state.plans, jnp.arange(n))
 
     applied = state.pin[:, :, :2]  # u_k = [p_ref, ṗ_ref] fixed one step ago
     x_next = (jnp.einsum("aij,naj->nai", data.models_A, state.x)
@@ -295,7 +439,8 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
         pin=jnp.einsum("dz,naz->nad", data.pin_next, zeta),
         warm=jnp.einsum("zy,nay->naz", data.shift, zeta),
         plans=shifted,
-        kept=level == KEPT_PREVIOUS)
+        kept=level == KEPT_PREVIOUS,
+        unreached=unreached)
     stats = StepStats(applied=applied, position=x_next[:, :, 0], iterations=spent,
                       converged=converged, score=score, fallback=level, crowded=crowded, residuals=residuals)
     return next_state, stats

@@ -116,6 +116,11 @@ class SolverSettings:
     rho_start: float = 1.0
     rho_growth: float = 1.25
     rho_max: float = 1e5
+    #: Over-relaxation α of the projections and multiplier updates (Boyd et al. 2011, §3.4.3):
+    #: they see α·(G ζ + c) + (1 − α)·h, not G ζ + c. bench/suite.py, iterations per solve
+    #: summed over its 20 runs: α = 1: 599, 1.5: 503 (mean beat misses summed 0.392 / 0.350 m,
+    #: every run as certified); 1.7 was worse (the 144-drone mirror: 127 against 74).
+    relaxation: float = 1.5
     # Residual tolerances per family, in the family's units.
     tol_waypoint: float = 0.04  # m
     tol_box: float = 0.01  # m

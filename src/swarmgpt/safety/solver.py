@@ -5,8 +5,8 @@ lie in the family's set (a point for waypoints, a box, a ball, an annulus, the o
 ball). One iteration, with ρ growing geometrically:
 
 1. ζ ← argmin cost(ζ) + Σ_f ρ/2 ‖G_f ζ + c_f − h_f + λ_f/ρ‖²   (three 8 × 8 solves, one per axis)
-2. h_f ← Proj_f(G_f ζ + c_f + λ_f/ρ)
-3. λ_f ← λ_f + ρ (G_f ζ + c_f − h_f)
+2. h_f ← Proj_f(v_f + λ_f/ρ) with v_f = α (G_f ζ + c_f) + (1 − α) h_f (over-relaxed, α = 1.5)
+3. λ_f ← λ_f + ρ (v_f − h_f)
 
 and it stops when every family's residual ‖G_f ζ + c_f − h_f‖∞ is under its tolerance. The
 linear solve uses the structure of the problem: per axis the matrix is H + ρ S with H the cost
@@ -432,11 +432,13 @@ def am_iteration(data: HorizonData, problem: DroneProblem, settings: SolverSetti
     lift = ctx.lift.reshape(ctx.lift.shape[0], -1, ctx.lift.shape[-1])
     rhs = jnp.einsum("aln,al->an", lift, _row_targets(target, settings).reshape(lift.shape[:2])) - ctx.gradient
     values = _values(jnp.einsum("asbn,an->asb", ctx.lift, rhs / (1.0 + rho * ctx.mu)), ctx, settings)
+    alpha = settings.relaxation
+    relaxed = jax.tree_util.tree_map(lambda v, h: alpha * v + (1.0 - alpha) * h, values, it.aux)
     # One division per slot, not per entry (see _values).
-    shifted = jax.tree_util.tree_map(lambda v, lam, w: v + lam * (1.0 / (rho * w)), values, it.lam, ctx.weight)
+    shifted = jax.tree_util.tree_map(lambda v, lam, w: v + lam * (1.0 / (rho * w)), relaxed, it.lam, ctx.weight)
     aux = _project(shifted, ctx, settings)
     lam = jax.tree_util.tree_map(lambda lam, v, h, m, w: (lam + rho * w * (v - h)) * m,
-                                 it.lam, values, aux, ctx.mask, ctx.weight)
+                                 it.lam, relaxed, aux, ctx.mask, ctx.weight)
     residuals, step = _relative_residuals(values, aux, it.knots, ctx, settings)
     score = jnp.max(residuals)
     eta = values.rows[:, _ETA, :data.P_eta.shape[2]]
