@@ -4,11 +4,12 @@ At each control step k every drone solves its horizon problem (:mod:`swarmgpt.sa
 against its neighbours' latest predictions. Drones are visited in order inside one step
 (Gauss–Seidel): drone r sees the fresh plans of drones < r and the shifted plans of drones > r, so
 every constrained pair was checked against the other drone's current plan by the later drone.
-A drone constrains at most ``max_neighbours``; in a crowd with more near drones than that
-(``crowded``), its plan is checked on the rows it commits against the drones near there (up to
-``CHECKED_NEIGHBOURS`` × ``max_neighbours`` of them), and where it comes too near one it did
-not constrain it is solved once more with those drones in its first slots (the plan kept is the
-one clearer of them), so a crowd leaves no pair unchecked where it is about to be flown.
+A drone constrains at most ``max_neighbours``. Every plan is also checked, on the rows it
+commits, against the drones near there (up to ``CHECKED_NEIGHBOURS`` × ``max_neighbours`` of
+them), and where it comes too near one it did not constrain (in a crowd with more near drones
+than slots, or past a crowded neighbour stuck on its previous plan) the drone is solved once more
+with those drones in its first slots (the plan kept is the one clearer of them), so no pair goes
+unchecked where it is about to be flown.
 Only the first reference of each plan is sent; it was fixed by the continuity constraint one
 step earlier, so the flown state x_{k+1} = A x_k + B u_k never depends on a solve that has not
 happened yet.
@@ -93,7 +94,8 @@ STUCK_ITERATIONS = 60
 UNREACHED_ITERATIONS = 60
 #: Solves per drone and step: one with the neighbours :func:`select_neighbours` chose and, only
 #: where that plan comes within the envelope of a drone it did not constrain on the rows it
-#: commits (a crowd with more near drones than slots), one more with those drones in its slots.
+#: commits, one more with those drones in its slots. (Checking crowded drones only let the
+#: 16-drone crossing through one point collide: a drone passed a crowded one stuck on its plan.)
 MAX_SOLVES = 2
 #: The plan is checked against the drones whose committed rows came within ``neighbour_factor``
 #: of its own at the start of the step, at most this many times ``max_neighbours`` of them.
@@ -368,11 +370,8 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
     theta = jnp.asarray(settings.theta)[None, :, None]
     too_near = 1.0 - settings.tol_collision
     count = min(n - 1, CHECKED_NEIGHBOURS * m)
-    # A step with no crowded drone checks none (below), so it needs no candidates.
-    checked, checked_valid = jax.lax.cond(
-        jnp.any(crowded), lambda plans: committed_candidates(jnp.einsum("nak,ck->nac", plans, data.committed_pos),
-                                                           count, settings),
-        lambda plans: (jnp.zeros((n, count), int), jnp.zeros((n, count), bool)), state.plans)
+    checked, checked_valid = committed_candidates(jnp.einsum("nak,ck->nac", state.plans, data.committed_pos),
+                                                  count, settings)
 
     def one_drone(plans, r):
         candidates, valid = checked[r], checked_valid[r]
@@ -385,7 +384,7 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
             wp_target=inputs.wp_target[r], wp_mask=inputs.wp_mask[r],
             wp_soft=jnp.zeros_like(inputs.wp_mask[r]), nb_knots=pool_knots[:m], nb_mask=mask[r],
             warm=state.warm[r])
-        slow, kept, unreached_before, check = inputs.slow[r], state.kept[r], state.unreached[r], crowded[r]
+        slow, kept, unreached_before = inputs.slow[r], state.kept[r], state.unreached[r]
 
         def conflicts_of(knots, slots, slot_mask):
             """Scaled distance to each checked drone that comes too near unconstrained, (C,), inf
@@ -402,10 +401,9 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
             problem = asked._replace(nb_knots=pool_knots[slots], nb_mask=slot_mask)
             result, level, used, unreached = _solve_with_fallbacks(data, settings, problem, slow, kept,
                                                                    unreached_before)
-            # Only a crowded drone may have left a near drone out of its slots.
-            conflicts, clearance = jax.lax.cond(
-                check, conflicts_of, lambda *_: (jnp.full(candidates.shape, jnp.inf), jnp.asarray(jnp.inf)),
-                result.knots, slots, slot_mask)
+            # Every drone is checked, crowded or not: one whose crowded neighbour is stuck on its
+            # previous plan (keeping it, not avoiding anyone) must keep clear of it.
+            conflicts, clearance = conflicts_of(result.knots, slots, slot_mask)
             # The retry may give up a slot its first solve needed: the plan kept is the one
             # that keeps clear of the drones checked by the larger margin.
             better = (tries == 0) | (clearance > best_clearance)
