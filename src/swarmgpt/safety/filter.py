@@ -171,6 +171,19 @@ def initial_state(data: HorizonData, positions: np.ndarray, first_track: np.ndar
                                                    np.zeros(n, dtype=bool))))
 
 
+def closest_approach(paths: jax.Array, settings: SolverSettings) -> jax.Array:
+    """Smallest Θ′-scaled distance² between every pair of drones at the same sample of ``paths``
+    (N, 3, J), m: shape (N, N), inf on the diagonal."""
+    n = paths.shape[0]
+
+    def closer(best, sample):
+        return jnp.minimum(best, jnp.sum((sample[:, None, :] - sample[None, :, :]) ** 2, axis=-1)), None
+
+    samples = jnp.moveaxis(paths, 2, 0) / jnp.asarray(settings.theta)  # (J, N, 3)
+    best, _ = jax.lax.scan(closer, jnp.full((n, n), jnp.inf), samples)
+    return jnp.where(jnp.eye(n, dtype=bool), jnp.inf, best)
+
+
 def select_neighbours(plans: jax.Array, track: jax.Array,
                       settings: SolverSettings) -> tuple[jax.Array, jax.Array, jax.Array]:
     """The drones within ``neighbour_factor`` (Θ′-scaled) that each drone constrains, at most
@@ -183,8 +196,9 @@ def select_neighbours(plans: jax.Array, track: jax.Array,
     A pair is safe when the later drone of the two (Gauss–Seidel order) constrains the earlier
     one, whose fresh plan it sees; the earlier drone only sees the later one's previous plan. So
     each drone spends its slots on the drones before it first: every pair is checked unless more
-    than ``max_neighbours`` near drones come before one drone (``crowded`` then says so, and
-    :func:`filter_step` checks that drone's plan against every drone where it commits).
+    than ``max_neighbours`` near drones come before one drone (``crowded`` then says so;
+    :func:`filter_step` then checks each plan, where it commits, against the near drones left
+    out).
 
     Args:
         plans: predicted knots 0 … K, shape (N, 3, K+1), m.
@@ -196,22 +210,11 @@ def select_neighbours(plans: jax.Array, track: jax.Array,
         gone unchecked.
     """
     n = plans.shape[0]
-    theta = jnp.asarray(settings.theta)
-
-    def closest(paths):
-        """Smallest Θ′-scaled distance² over the knots of ``paths`` (N, 3, J) for every pair."""
-        def closer(best, sample):
-            d2 = jnp.sum((sample[:, None, :] - sample[None, :, :]) ** 2, axis=-1)
-            return jnp.minimum(best, d2), None
-
-        samples = jnp.moveaxis(paths, 2, 0) / theta  # (J, N, 3)
-        best, _ = jax.lax.scan(closer, jnp.full((n, n), jnp.inf), samples)
-        return jnp.where(jnp.eye(n, dtype=bool), jnp.inf, best)
 
     # Predictions rank the neighbours (where each drone now means to fly); a reference that
     # comes close marks a drone near too, but many references may cross one point at once.
-    planned = closest(plans)
-    min_d2 = jnp.minimum(planned, closest(track))
+    planned = closest_approach(plans, settings)
+    min_d2 = jnp.minimum(planned, closest_approach(track, settings))
     m = max(1, min(settings.max_neighbours, n - 1))
     near2 = settings.neighbour_factor**2
     near = min_d2 < near2
@@ -318,14 +321,7 @@ def committed_candidates(committed: jax.Array, count: int, settings: SolverSetti
     Returns:
         index (N, count) and valid (N, count) (the real entries).
     """
-    n = committed.shape[0]
-
-    def closer(best, rows):
-        return jnp.minimum(best, jnp.sum((rows[:, None, :] - rows[None, :, :]) ** 2, axis=-1)), None
-
-    scaled = jnp.moveaxis(committed, 2, 0) / jnp.asarray(settings.theta)  # (Rc, N, 3)
-    best, _ = jax.lax.scan(closer, jnp.full((n, n), jnp.inf), scaled)
-    near = (best < settings.neighbour_factor**2) & ~jnp.eye(n, dtype=bool)
+    near = closest_approach(committed, settings) < settings.neighbour_factor**2
     index = jax.vmap(lambda row: jnp.nonzero(row, size=count, fill_value=0)[0])(near)
     return index, jnp.arange(count)[None, :] < jnp.sum(near, axis=1)[:, None]
 
@@ -386,10 +382,11 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
             warm=state.warm[r])
         slow, kept, unreached_before = inputs.slow[r], state.kept[r], state.unreached[r]
 
+        near = pool_knots[m:] @ data.committed_pos.T  # the checked drones' committed rows
+
         def conflicts_of(knots, slots, slot_mask):
             """Scaled distance to each checked drone that comes too near unconstrained, (C,), inf
             elsewhere, and the smallest to any checked drone."""
-            near = pool_knots[m:] @ data.committed_pos.T
             own = knots @ data.committed_pos.T
             clearance = jnp.min(jnp.linalg.norm((near - own[None]) / theta, axis=1), axis=1)
             clearance = jnp.where(valid, clearance, jnp.inf)
