@@ -238,6 +238,12 @@ def main(argv: list[str] | None = None) -> None:
                 row = run(code, name, reference, envelope)
                 out["results"].append(row)
                 print(json.dumps(row), file=sys.stderr, flush=True)
+            # Compiled filters of earlier scenes are not reused (the key is the swarm size and
+            # envelope); kept, they piled up until the whole suite ran out of memory maps, and
+            # the last scenes ran up to 2x slower than alone.
+            jax.clear_caches()
+            for code in codes:
+                code.compiled.clear()
     summary: dict = {}
     for row in out["results"]:
         entry = summary.setdefault(f"{row['code']} / {row['envelope']}", {"certified": 0, "safe_to_fly": 0, "of": 0})

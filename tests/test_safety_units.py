@@ -298,20 +298,71 @@ def test_a_drone_that_finds_no_new_plan_keeps_its_previous_one():
 
 
 def test_a_drone_stuck_at_the_last_step_spends_fewer_iterations_and_still_gets_free():
-    """A drone that kept its previous plan at the last step gets filter.STUCK_ITERATIONS per
-    attempt: blocked (a neighbour sits on it), its four attempts cost 4 × 60 iterations, not
-    4 × 600; free again, its first attempt converges as before."""
-    from swarmgpt.safety.filter import FALLBACK_HOLD, STUCK_ITERATIONS, _solve_with_fallbacks
+    """Blocked (a neighbour sits on it), a drone's solve as asked runs its 600 iterations and each
+    fallback stops once it has stalled (``stall_iterations`` with ρ at its maximum, which a
+    fallback reaches from FALLBACK_RHO_START); a drone that kept its previous plan at the last step
+    gets filter.STUCK_ITERATIONS per attempt, 4 × 60; free again, its first attempt converges as
+    before."""
+    import math
+
+    from swarmgpt.safety.filter import FALLBACK_HOLD, FALLBACK_RHO_START, STUCK_ITERATIONS, _solve_with_fallbacks
 
     start = np.array([[0.0, 0.0, 1.0], [0.0, 2.0, 1.0]])
     settings = solver_settings(SwarmConfig(positions=start, arena=arena_for(start)))
     data = type(build_horizon(settings))(*(jnp.asarray(a) for a in build_horizon(settings)))
     no_beat = jnp.zeros(settings.max_waypoints, bool)
     blocked = _hover_problem(settings, start[0], start[0] + [0.1, 0.0, 0.0])._replace(wp_mask=no_beat)
-    attempts = FALLBACK_HOLD + 1
-    for stuck, budget in ((False, settings.max_iterations), (True, STUCK_ITERATIONS)):
-        result, _, spent, _ = _solve_with_fallbacks(data, settings, blocked, blocked.track, jnp.asarray(stuck))
-        assert not bool(result.converged) and int(spent) == attempts * budget
+    result, _, spent, _ = _solve_with_fallbacks(data, settings, blocked, blocked.track, jnp.asarray(False))
+    ramp = math.ceil(math.log(settings.rho_max / FALLBACK_RHO_START) / math.log(settings.rho_growth))
+    per_fallback, rest = divmod(int(spent) - settings.max_iterations, FALLBACK_HOLD)
+    assert not bool(result.converged) and rest == 0
+    assert settings.stall_iterations <= per_fallback <= settings.stall_iterations + ramp + 1
+    result, _, spent, _ = _solve_with_fallbacks(data, settings, blocked, blocked.track, jnp.asarray(True))
+    assert not bool(result.converged) and int(spent) == (FALLBACK_HOLD + 1) * STUCK_ITERATIONS
     free = _hover_problem(settings, start[0], start[1])._replace(wp_mask=no_beat)
     result, level, spent, _ = _solve_with_fallbacks(data, settings, free, free.track, jnp.asarray(True))
     assert bool(result.converged) and int(level) == 0 and int(spent) <= STUCK_ITERATIONS
+
+
+def test_a_solve_stops_where_it_has_stalled_and_not_while_it_progresses():
+    """Given a patience, a solve with ρ at its maximum and no 10 % gain in that many iterations
+    stops (the blocked drone's plan cannot get clear); without one it runs its budget; a solve
+    that converges is not cut short."""
+    from swarmgpt.safety.solver import solve
+
+    start = np.array([[0.0, 0.0, 1.0], [0.0, 2.0, 1.0]])
+    settings = solver_settings(SwarmConfig(positions=start, arena=arena_for(start)))
+    data = type(build_horizon(settings))(*(jnp.asarray(a) for a in build_horizon(settings)))
+    no_beat = jnp.zeros(settings.max_waypoints, bool)
+    blocked = _hover_problem(settings, start[0], start[0] + [0.1, 0.0, 0.0])._replace(wp_mask=no_beat)
+    patient = solve(data, blocked, settings)
+    stalled = solve(data, blocked, settings, patience=settings.stall_iterations)
+    assert int(patient.iterations) == settings.max_iterations and not bool(patient.converged)
+    assert settings.stall_iterations < int(stalled.iterations) < settings.max_iterations
+    # Its best iterate is no worse for stopping: the score stalled.
+    assert float(stalled.score) <= float(patient.score) / settings.stall_progress
+    free = _hover_problem(settings, start[0], start[1])._replace(wp_mask=no_beat)
+    uncut, cut = solve(data, free, settings), solve(data, free, settings, patience=settings.stall_iterations)
+    assert bool(cut.converged) and int(cut.iterations) == int(uncut.iterations)
+
+
+def test_a_filter_step_returns_a_state_of_the_types_it_was_given():
+    """The step's output state has the shapes, dtypes and weak types of the initial state, so
+    the jitted step compiles once per show, not twice (a weakly typed flag recompiled it: 6 s
+    at 200 drones)."""
+    import jax
+
+    from swarmgpt.safety.filter import _filter_step_jit, _step_inputs_builder, initial_state
+    from swarmgpt.safety.problem import HorizonData
+    from swarmgpt.safety.scenes import antipodal_swap
+
+    reference = antipodal_swap(3, 0.7, 1.2, 2.0)
+    start = np.asarray(reference.pos[:, 0], float)
+    settings = solver_settings(SwarmConfig(positions=start, arena=arena_for(start)))
+    data = HorizonData(*(jnp.asarray(a) for a in build_horizon(settings)))
+    inputs_at, _ = _step_inputs_builder(reference, np.asarray(reference.pos, float), settings)
+    state = initial_state(data, start, inputs_at(0).track)
+    after, _ = _filter_step_jit(data, settings, state, inputs_at(0))
+    for field, before, now in zip(state._fields, state, after):
+        assert jax.typeof(now) == jax.typeof(before), field
+        assert jax.typeof(now).weak_type == jax.typeof(before).weak_type, field

@@ -23,7 +23,9 @@ level 1 (starting level 1 from the previous plan instead cost beats: on the 200-
 mean beat miss grew from 0.21 m to 0.25 m). Every fallback iterates from the best plan of the
 attempt before it (which has already worked its way around the neighbours: it converges in far
 fewer iterations than from the old plan), with the penalty already high
-(``FALLBACK_RHO_START``: from the usual ρ = 1 it would first undo that progress), and returns
+(``FALLBACK_RHO_START``: from the usual ρ = 1 it would first undo that progress), stops once it
+has stalled (``SolverSettings.stall_iterations``: in a crowd, fallbacks that could not get clear
+ran their whole budget, half of all iterations on the 144-drone mirror), and returns
 its best iterate, counting from the drone's previous plan, so a fallback (which has no waypoint
 equalities) returns the previous plan, which every neighbour planned around, whenever that
 still meets every flight constraint and nothing better was found.
@@ -241,7 +243,7 @@ def _attempt(data: HorizonData, settings: SolverSettings, problem: DroneProblem,
     rho = jnp.where(level == 0, settings.rho_start, fallback_rho)
     return solve(data, problem._replace(wp_mask=problem.wp_mask & (level == 0),
                                         wp_soft=problem.wp_mask * pull, track=track), settings, start,
-                 iterations, rho)
+                 iterations, rho, jnp.where(level == 0, settings.max_iterations, settings.stall_iterations))
 
 
 def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow, stuck=False, unreached=False):
@@ -434,7 +436,9 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
         pin=jnp.einsum("dz,naz->nad", data.pin_next, zeta),
         warm=jnp.einsum("zy,nay->naz", data.shift, zeta),
         plans=shifted,
-        kept=level == KEPT_PREVIOUS,
+        # Strongly typed, as the initial state is: a weakly typed flag made the second step
+        # compile the whole step again (6 s at 200 drones).
+        kept=jnp.asarray(level == KEPT_PREVIOUS, dtype=bool),
         unreached=unreached)
     stats = StepStats(applied=applied, position=x_next[:, :, 0], iterations=spent,
                       converged=converged, score=score, fallback=level, crowded=crowded, residuals=residuals)

@@ -128,6 +128,16 @@ class SolverSettings:
     tol_accel: float = 0.05  # m/s²
     tol_collision: float = 0.02  # scaled distance
     tol_step: float = 0.01  # m, largest knot change in the last iteration
+    #: A fallback attempt stops when, with ρ at ``rho_max``, its residual score has not fallen
+    #: below ``stall_progress`` of its last mark for ``stall_iterations`` iterations (the
+    #: ``patience`` of :func:`swarmgpt.safety.solver.solve`). bench/suite.py, 20 runs, iterations
+    #: per solve summed: 503 without, 463 with (every run as certified; the 144-drone mirror at
+    #: 0.25 m 74 → 55). Solves as asked are not stopped: with a patience of 100 two crossings
+    #: lost beats (8 on a circle at 0.25 m, 12 through one point at 0.15 m), with 200 the
+    #: fallback share rose for little gain (the mirror: 50 iterations); a patience of 50 for
+    #: every attempt let the 144-drone mirror collide.
+    stall_iterations: int = 100
+    stall_progress: float = 0.9
     #: Sideways share of the collision push (see projections.project_outside_unit_ball).
     swerve: float = 0.02
 

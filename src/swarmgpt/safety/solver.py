@@ -326,7 +326,8 @@ class Iterate(NamedTuple):
     """Solver state between iterations: η per axis (3, n); auxiliaries and multipliers of every
     family as grids (:class:`_Grid`); ρ; stats; knots (3, B), the η-part of the iterate's knot
     positions (K+1, then padding) for the step test; the best iterate so far (its score is the
-    largest of its residuals)."""
+    largest of its residuals); mark, since: the score of the last progress and its iteration
+    (:func:`solve`'s stall test)."""
 
     eta: jax.Array
     aux: _Grid
@@ -338,6 +339,8 @@ class Iterate(NamedTuple):
     knots: jax.Array
     best_eta: jax.Array
     best_residuals: jax.Array
+    mark: jax.Array
+    since: jax.Array
 
 
 class SolveContext(NamedTuple):
@@ -415,7 +418,7 @@ def initial_iterate(data: HorizonData, problem: DroneProblem, settings: SolverSe
                    rho=jnp.asarray(settings.rho_start if rho_start is None else rho_start, dtype=float),
                    iteration=jnp.asarray(0),
                    score=jnp.max(residuals0), step=jnp.asarray(jnp.inf), knots=values_start.rows[:, _KNOTS],
-                   best_eta=eta0, best_residuals=residuals0)
+                   best_eta=eta0, best_residuals=residuals0, mark=jnp.asarray(jnp.inf), since=jnp.asarray(0))
 
 
 def am_iteration(data: HorizonData, problem: DroneProblem, settings: SolverSettings,
@@ -446,11 +449,15 @@ def am_iteration(data: HorizonData, problem: DroneProblem, settings: SolverSetti
     # keeping the first feasible one would keep a feasible warm start (a drone stuck hovering)
     # however far the cost has pulled the plan since.
     better = (score <= 1.0) | (score < jnp.max(it.best_residuals))
+    # Progress is counted only once ρ is at its maximum (while it grows, the score may rise
+    # before it falls) and never in a feasible tail, which the step test ends.
+    progress = (rho < settings.rho_max) | (score <= 1.0) | (score < settings.stall_progress * it.mark)
     return Iterate(eta=eta, aux=aux, lam=lam,
                    rho=jnp.minimum(rho * settings.rho_growth, settings.rho_max),
                    iteration=it.iteration + 1, score=score, step=step, knots=values.rows[:, _KNOTS],
                    best_eta=jnp.where(better, eta, it.best_eta),
-                   best_residuals=jnp.where(better, residuals, it.best_residuals))
+                   best_residuals=jnp.where(better, residuals, it.best_residuals),
+                   mark=jnp.where(progress, score, it.mark), since=jnp.where(progress, it.iteration + 1, it.since))
 
 
 def _knots(data: HorizonData, ctx: SolveContext, eta):
@@ -459,18 +466,23 @@ def _knots(data: HorizonData, ctx: SolveContext, eta):
 
 def solve(data: HorizonData, problem: DroneProblem, settings: SolverSettings,
           start: jax.Array | None = None, iterations: jax.Array | int | None = None,
-          rho_start: jax.Array | float | None = None) -> SolveResult:
+          rho_start: jax.Array | float | None = None, patience: jax.Array | int | None = None) -> SolveResult:
     """Solve one drone's horizon problem; returns the best iterate found, the shifted previous
     plan if none beats it. Iterates start from ``start`` (3, 11) (default that plan): a fallback
     starts where the attempt before it got to, which is nearer its answer than the old plan.
     At most ``iterations`` iterations (default ``settings.max_iterations``; may be traced), with
-    the penalty from ``rho_start`` (default ``settings.rho_start``; may be traced)."""
+    the penalty from ``rho_start`` (default ``settings.rho_start``; may be traced). With
+    ``patience`` (may be traced; default: never), the solve also stops once ρ is at its maximum
+    and its score has not fallen below ``settings.stall_progress`` of its last mark for that many
+    iterations: stalled there, it does not start again."""
     ctx = prepare(data, problem, settings)
     limit = settings.max_iterations if iterations is None else iterations
+    patience = settings.max_iterations if patience is None else patience
 
     def keep_going(it: Iterate):
         settled = (it.score <= 1.0) & (it.step <= settings.tol_step)
-        return ~settled & (it.iteration < limit)
+        stalled = it.iteration - it.since >= patience
+        return ~settled & ~stalled & (it.iteration < limit)
 
     final = jax.lax.while_loop(keep_going, lambda it: am_iteration(data, problem, settings, ctx, it),
                                initial_iterate(data, problem, settings, ctx, start, rho_start))
