@@ -268,6 +268,13 @@ def _hover_problem(settings, position, neighbour):
         warm=jnp.asarray(np.repeat(p[:, None], DEGREE + 1, axis=1)))
 
 
+def _two_drones():
+    """Two drones 2 m apart at 1 m height: their starts (2, 3), solver settings and horizon data."""
+    start = np.array([[0.0, 0.0, 1.0], [0.0, 2.0, 1.0]])
+    settings = solver_settings(SwarmConfig(positions=start, arena=arena_for(start)))
+    return start, settings, type(build_horizon(settings))(*(jnp.asarray(a) for a in build_horizon(settings)))
+
+
 def test_a_drone_that_finds_no_new_plan_keeps_its_previous_one():
     """The other drones planned around a drone's previous plan, so an attempt that cannot improve
     on it returns it (the warm start is the first "best iterate") rather than an unchecked one."""
@@ -276,9 +283,7 @@ def test_a_drone_that_finds_no_new_plan_keeps_its_previous_one():
     from swarmgpt.safety.filter import _solve_with_fallbacks
     from swarmgpt.safety.solver import solve
 
-    start = np.array([[0.0, 0.0, 1.0], [0.0, 2.0, 1.0]])
-    settings = solver_settings(SwarmConfig(positions=start, arena=arena_for(start)))
-    data = type(build_horizon(settings))(*(jnp.asarray(a) for a in build_horizon(settings)))
+    start, settings, data = _two_drones()
     problem = _hover_problem(settings, start[0], start[1])
     # One iteration cannot reach the beat, nor pull towards it within the limits: the soft
     # fallback returns the previous plan (the same polynomial, the hover it flies).
@@ -307,9 +312,7 @@ def test_a_drone_stuck_at_the_last_step_spends_fewer_iterations_and_still_gets_f
 
     from swarmgpt.safety.filter import FALLBACK_HOLD, FALLBACK_RHO_START, STUCK_ITERATIONS, _solve_with_fallbacks
 
-    start = np.array([[0.0, 0.0, 1.0], [0.0, 2.0, 1.0]])
-    settings = solver_settings(SwarmConfig(positions=start, arena=arena_for(start)))
-    data = type(build_horizon(settings))(*(jnp.asarray(a) for a in build_horizon(settings)))
+    start, settings, data = _two_drones()
     no_beat = jnp.zeros(settings.max_waypoints, bool)
     blocked = _hover_problem(settings, start[0], start[0] + [0.1, 0.0, 0.0])._replace(wp_mask=no_beat)
     result, _, spent, _ = _solve_with_fallbacks(data, settings, blocked, blocked.track, jnp.asarray(False))
@@ -330,9 +333,7 @@ def test_a_solve_stops_where_it_has_stalled_and_not_while_it_progresses():
     that converges is not cut short."""
     from swarmgpt.safety.solver import solve
 
-    start = np.array([[0.0, 0.0, 1.0], [0.0, 2.0, 1.0]])
-    settings = solver_settings(SwarmConfig(positions=start, arena=arena_for(start)))
-    data = type(build_horizon(settings))(*(jnp.asarray(a) for a in build_horizon(settings)))
+    start, settings, data = _two_drones()
     no_beat = jnp.zeros(settings.max_waypoints, bool)
     blocked = _hover_problem(settings, start[0], start[0] + [0.1, 0.0, 0.0])._replace(wp_mask=no_beat)
     patient = solve(data, blocked, settings)
