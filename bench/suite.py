@@ -5,7 +5,8 @@ default one, 0.25 / 0.6 m):
 
 - ``cross8``: 8 drones on a 1.4 m circle cross to the opposite side in 3 s and back;
 - ``point12``: 12 drones on a 3 m circle swap through its centre in 4 s;
-- ``mirror16/64/144``: a grid at 0.6 m mirrored left-right (every column pair head-on);
+- ``mirror16/64/144/196``: a grid at 0.6 m mirrored left-right (every column pair head-on; 196,
+  a 14 × 14 grid, is the 200-drone case of the cost target);
 - ``formations10/50/200``: one show through every registry formation (circle, star, cone, line,
   grid, layers, sphere, back to the circle), drones assigned to targets as the motion stage does,
   each formation at least 0.5 m above the floor;
@@ -20,11 +21,14 @@ inter-knot overshoot of speed (dense flown speed above the larger of its two kno
 speeds) and of separation (dense scaled distance below the smaller of its two knot values),
 share of solves on a fallback (and of those where the drone kept its previous plan because no
 attempt kept every limit where it was about to be flown), the filter's wall time (after a compile run of the same swarm
-size and settings) and ms per drone per control step. The certificate is today's for both.
+size and settings; with ``--repeat`` the least of that many runs, the codes taking turns, as the
+timing on a shared machine drifts by tens of percent over minutes) and ms per drone per control
+step. The certificate is today's for both.
 
     python bench/suite.py                                # everything, baseline 494b356
     python bench/suite.py --scenes cross8 mirror64 --envelopes default
     python bench/suite.py --sizes 10 50 --baseline none  # today's code only, no 200-drone scenes
+    python bench/suite.py --scenes mirror196 --repeat 3  # the timing the least of 3 runs
 """
 
 from __future__ import annotations
@@ -114,7 +118,7 @@ def scene_list(sizes: list[int], seeds: list[int]) -> list[tuple[str, int, objec
     """(name, swarm size, builder radii ↦ Reference)."""
     out = [("cross8", 8, lambda r: scenes.antipodal_swap(8, 0.7, HEIGHT, 3.0)),
            ("point12", 12, lambda r: scenes.antipodal_swap(12, 1.5, HEIGHT, 4.0))]
-    out += [(f"mirror{n}", n, lambda r, n=n: _mirror(n)) for n in (16, 64, 144)]
+    out += [(f"mirror{n}", n, lambda r, n=n: _mirror(n)) for n in (16, 64, 144, 196)]
     out += [(f"formations{n}", n, lambda r, n=n: _formations(n, r)) for n in (10, 50, 200)]
     out += [(f"random{s}", 20, lambda r, s=s: scenes.shuffled_slots(20, 3, 0.9, 1.0, 6.0, 1.0, s)) for s in seeds]
     out.append(("spin200", 200, lambda r: _spin(200)))
@@ -182,9 +186,10 @@ class Code:
         return _convert(trajectories, Trajectories), wall
 
 
-def run(code: Code, name: str, reference: Reference, envelope: str) -> dict:
+def measure(code: Code, name: str, reference: Reference, envelope: str, trajectories: Trajectories,
+            wall: float) -> dict:
+    """The row of ``trajectories``, which ``code`` filtered from ``reference`` in ``wall`` seconds."""
     radii = ENVELOPES[envelope]
-    trajectories, wall = code.filter(reference, radii)
     start = np.asarray(reference.pos[:, 0], dtype=float)
     arena = arena_for(np.concatenate([start, reference.waypoint_pos.reshape(-1, 3)]))
     config = SwarmConfig(positions=start, arena=arena, radii=radii)
@@ -223,19 +228,31 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seeds", type=int, nargs="*", default=[0, 1, 2], help="random-plan seeds")
     parser.add_argument("--envelopes", nargs="*", default=list(ENVELOPES), choices=list(ENVELOPES))
     parser.add_argument("--baseline", default="494b356", help="git revision to compare with, or 'none'")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="filter runs per scene, envelope and code, in turns; the timing is the least")
     args = parser.parse_args(argv)
     codes = [Code("today", swarmgpt)]
     if args.baseline != "none":
         codes.append(Code(f"baseline {args.baseline}", load_baseline(args.baseline)))
     out = {"bench": "safety_crossing_suite", "jax_backend": jax.default_backend(), "cpu_count": os.cpu_count(),
+           "repeat": max(1, args.repeat),
            "results": []}
     for name, _, build in scene_list(args.sizes, args.seeds):
         if args.scenes and name not in args.scenes:
             continue
         for envelope in args.envelopes:
             reference = build(ENVELOPES[envelope])
+            runs = {code.label: [] for code in codes}
+            for _ in range(max(1, args.repeat)):
+                for code in codes:
+                    runs[code.label].append(code.filter(reference, ENVELOPES[envelope]))
             for code in codes:
-                row = run(code, name, reference, envelope)
+                trajectories = runs[code.label][0][0]
+                row = measure(code, name, reference, envelope, trajectories,
+                              min(wall for _, wall in runs[code.label]))
+                # The rows describe the first run; the filter is deterministic, which this checks.
+                row["runs"] = len(runs[code.label])
+                row["runs_identical"] = all(np.array_equal(t.pos, trajectories.pos) for t, _ in runs[code.label])
                 out["results"].append(row)
                 print(json.dumps(row), file=sys.stderr, flush=True)
             # Compiled filters of earlier scenes are not reused (the key is the swarm size and
