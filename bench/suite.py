@@ -5,8 +5,10 @@ default one, 0.25 / 0.6 m):
 
 - ``cross8``: 8 drones on a 1.4 m circle cross to the opposite side in 3 s and back;
 - ``point12``: 12 drones on a 3 m circle swap through its centre in 4 s;
-- ``mirror16/64/144/196``: a grid at 0.6 m mirrored left-right (every column pair head-on; 196,
-  a 14 × 14 grid, is the 200-drone case of the cost target);
+- ``mirror16/64/144/169/196/225``: a grid at 0.6 m mirrored left-right (every column pair
+  head-on; 196, a 14 × 14 grid, is the 200-drone case of the cost target; at 0.25 m, 169 and 225
+  are not yet safe to fly: drones stuck in the crowd leave the arena, or collide; 225 runs only
+  with ``--sizes`` 225 or more);
 - ``formations10/50/200``: one show through every registry formation (circle, star, cone, line,
   grid, layers, sphere, back to the circle), drones assigned to targets as the motion stage does,
   each formation at least 0.5 m above the floor;
@@ -118,7 +120,7 @@ def scene_list(sizes: list[int], seeds: list[int]) -> list[tuple[str, int, objec
     """(name, swarm size, builder radii ↦ Reference)."""
     out = [("cross8", 8, lambda r: scenes.antipodal_swap(8, 0.7, HEIGHT, 3.0)),
            ("point12", 12, lambda r: scenes.antipodal_swap(12, 1.5, HEIGHT, 4.0))]
-    out += [(f"mirror{n}", n, lambda r, n=n: _mirror(n)) for n in (16, 64, 144, 196)]
+    out += [(f"mirror{n}", n, lambda r, n=n: _mirror(n)) for n in (16, 64, 144, 169, 196, 225)]
     out += [(f"formations{n}", n, lambda r, n=n: _formations(n, r)) for n in (10, 50, 200)]
     out += [(f"random{s}", 20, lambda r, s=s: scenes.shuffled_slots(20, 3, 0.9, 1.0, 6.0, 1.0, s)) for s in seeds]
     out.append(("spin200", 200, lambda r: _spin(200)))
