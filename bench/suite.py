@@ -233,11 +233,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeat", type=int, default=1,
                         help="filter runs per scene, envelope and code, in turns; the timing is the least")
     args = parser.parse_args(argv)
+    repeat = max(1, args.repeat)
     codes = [Code("today", swarmgpt)]
     if args.baseline != "none":
         codes.append(Code(f"baseline {args.baseline}", load_baseline(args.baseline)))
     out = {"bench": "safety_crossing_suite", "jax_backend": jax.default_backend(), "cpu_count": os.cpu_count(),
-           "repeat": max(1, args.repeat),
+           "repeat": repeat,
            "results": []}
     for name, _, build in scene_list(args.sizes, args.seeds):
         if args.scenes and name not in args.scenes:
@@ -245,7 +246,7 @@ def main(argv: list[str] | None = None) -> None:
         for envelope in args.envelopes:
             reference = build(ENVELOPES[envelope])
             runs = {code.label: [] for code in codes}
-            for _ in range(max(1, args.repeat)):
+            for _ in range(repeat):
                 for code in codes:
                     runs[code.label].append(code.filter(reference, ENVELOPES[envelope]))
             for code in codes:

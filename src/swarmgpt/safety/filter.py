@@ -65,6 +65,10 @@ MIN_DENSE_RATE_HZ = 100.0
 FALLBACK_HOLD = 3
 #: No attempt kept every limit on its committed rows: the drone keeps its previous plan.
 KEPT_PREVIOUS = 4
+#: Level 0 as the fallback loops' start. Strongly typed: from a weakly typed 0 every level, and the
+#: ``kept`` flag of the state, came out weakly typed, and the jitted step compiled the whole step a
+#: second time at its second call (6 s at 200 drones).
+_NO_LEVEL = np.zeros((), dtype=int)
 #: Iterations of a solve as asked whose beats are out of reach (it only seeds level 1). On the
 #: 200-drone spin (with FALLBACK_RHO_START): 1 / 5 / 10 / 20 / 50 iterations gave 35.9 / 30.9 /
 #: 33.4 / 36.1 / 41.6 iterations per solve and mean beat misses of 0.181 / 0.087 / 0.088 / 0.096 /
@@ -288,7 +292,7 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow, stuck=Fal
         return best, ok | trial_ok, level, jnp.where(take, level, used), spent + trial.iterations
 
     best, ok, _, used, spent = jax.lax.while_loop(
-        not_done, next_level, (first, first_ok, jnp.asarray(0), jnp.asarray(0), first.iterations))
+        not_done, next_level, (first, first_ok, _NO_LEVEL, _NO_LEVEL, first.iterations))
 
     def previous_if_better(best: SolveResult):
         kept = plan_violation(data, problem, settings, problem.warm)
@@ -417,7 +421,7 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
             tries, conflicts = loop[0], loop[3]
             return (tries == 0) | ((tries < MAX_SOLVES) & jnp.any(jnp.isfinite(conflicts)))
 
-        placeholder = (_empty_result(data), jnp.asarray(0), jnp.asarray(False))
+        placeholder = (_empty_result(data), _NO_LEVEL, jnp.asarray(False))
         start = (jnp.asarray(0), jnp.arange(m), mask[r], jnp.full(candidates.shape, jnp.inf), placeholder,
                  jnp.asarray(-jnp.inf), jnp.asarray(0))
         _, _, _, _, (result, level, unreached), _, spent = jax.lax.while_loop(unsettled, solve_once, start)
@@ -436,9 +440,7 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
         pin=jnp.einsum("dz,naz->nad", data.pin_next, zeta),
         warm=jnp.einsum("zy,nay->naz", data.shift, zeta),
         plans=shifted,
-        # Strongly typed, as the initial state is: a weakly typed flag made the second step
-        # compile the whole step again (6 s at 200 drones).
-        kept=jnp.asarray(level == KEPT_PREVIOUS, dtype=bool),
+        kept=level == KEPT_PREVIOUS,
         unreached=unreached)
     stats = StepStats(applied=applied, position=x_next[:, :, 0], iterations=spent,
                       converged=converged, score=score, fallback=level, crowded=crowded, residuals=residuals)
