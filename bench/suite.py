@@ -7,8 +7,8 @@ default one, 0.25 / 0.6 m):
 - ``point12``: 12 drones on a 3 m circle swap through its centre in 4 s;
 - ``mirror16/64/144/169/196/225``: a grid at 0.6 m mirrored left-right (every column pair
   head-on; 196, a 14 × 14 grid, is the 200-drone case of the cost target; at 0.25 m, 169 and 225
-  are not yet safe to fly: drones stuck in the crowd leave the arena, or collide; 225 runs only
-  with ``--sizes`` 225 or more);
+  were not safe to fly before backups, dff7ce4: drones stuck in the crowd left the arena, or
+  collided; 225 runs only with ``--sizes`` 225 or more);
 - ``formations10/50/200``: one show through every registry formation (circle, star, cone, line,
   grid, layers, sphere, back to the circle), drones assigned to targets as the motion stage does,
   each formation at least 0.5 m above the floor;
@@ -22,7 +22,8 @@ miss (and the mean and 95th percentile of the flown distance from every enforced
 inter-knot overshoot of speed (dense flown speed above the larger of its two knot
 speeds) and of separation (dense scaled distance below the smaller of its two knot values),
 share of solves on a fallback (and of those where the drone kept its previous plan because no
-attempt kept every limit where it was about to be flown), the filter's wall time (after a compile run of the same swarm
+attempt kept every limit where it was about to be flown, and where it followed its backup because
+no plan's backup could be shown clear), the filter's wall time (after a compile run of the same swarm
 size and settings; with ``--repeat`` the least of that many runs, the codes taking turns, as the
 timing on a shared machine drifts by tens of percent over minutes) and ms per drone per control
 step. The certificate is today's for both.
@@ -60,7 +61,7 @@ from swarmgpt.motion.types import Reference  # noqa: E402
 from swarmgpt.safety import Trajectories, certify  # noqa: E402
 from swarmgpt.safety import scenes  # noqa: E402
 from swarmgpt.safety.certify import beat_misses  # noqa: E402
-from swarmgpt.safety.filter import KEPT_PREVIOUS  # noqa: E402
+from swarmgpt.safety.filter import BRAKING, KEPT_PREVIOUS  # noqa: E402
 
 ENVELOPES = {"small": (0.075, 0.075, 0.18), "default": (0.125, 0.125, 0.3)}
 HEIGHT = 1.2  # m
@@ -215,6 +216,7 @@ def measure(code: Code, name: str, reference: Reference, envelope: str, trajecto
         "separation_overshoot_between_knots": round(separation_over, 4),
         "fallback_share": round(float((trajectories.fallback > 0).mean()), 4),
         "kept_previous_share": round(float((trajectories.fallback == KEPT_PREVIOUS).mean()), 4),
+        "braking_share": round(float((trajectories.fallback == BRAKING).mean()), 4),
         "converged_share": round(float(trajectories.converged.mean()), 4),
         "iterations_mean": round(float(trajectories.iterations.mean()), 1),
         "filter_wall_s": round(wall, 2),

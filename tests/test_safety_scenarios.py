@@ -211,6 +211,25 @@ def test_a_solve_starved_of_iterations_makes_drones_late_never_unsafe(iterations
 
 
 
+@pytest.mark.parametrize("drones, iterations", [(12, 20), (12, 60), (16, 20), (16, 40)])
+def test_a_crossing_through_one_point_starved_of_iterations_never_breaks_a_limit(drones, iterations):
+    """12 or 16 drones swap through the centre of a 3 m circle at 0.25 m side by side, with too
+    few iterations for most solves: no plan is flown whose backup (follow it, then stop) could
+    not be shown clear of every other drone's, so the show comes out late, never unsafe. (Before
+    backups, dff7ce4: NOT SAFE in all four, collisions down to 0.251 and speeds up to 1.954 m/s.)"""
+    from swarmgpt.safety.filter import BRAKING
+
+    reference = scenes.antipodal_swap(drones, 1.5, 1.2, 4.0)
+    start = reference.pos[:, 0]
+    config = SwarmConfig(positions=start, arena=arena_for(np.concatenate([start, reference.waypoint_pos.reshape(-1, 3)])),
+                         radii=(0.125, 0.125, 0.3)).with_filter(max_iterations=iterations)
+    trajectories, report = _filter_and_certify(reference, config)
+    assert (trajectories.fallback == BRAKING).any()
+    assert report.safe, report.verdict()
+    assert report.min_scaled_distance >= 1.0 and report.max_speed_mps <= 1.73
+    assert not report.on_beat and set(report.counts) == {"waypoint"}, report.counts
+
+
 @pytest.mark.parametrize("slots", [3, 4])
 def test_a_crowd_larger_than_the_neighbour_slots_is_certified(slots):
     """12 drones through one point with 3 or 4 neighbour slots: half the solves have more near

@@ -29,14 +29,25 @@ ran their whole budget, half of all iterations on the 144-drone mirror), and ret
 its best iterate, counting from the drone's previous plan, so a fallback (which has no waypoint
 equalities) returns the previous plan, which every neighbour planned around, whenever that
 still meets every flight constraint and nothing better was found.
-No plan is committed that breaks a limit on its committed rows (the first intervals, which the
-next solves can no longer change) when the previous plan keeps them: the drone then keeps its
-previous plan (level 4), late rather than unsafe; at the next step its attempts get
-``STUCK_ITERATIONS`` each (a drone stuck in a crowd stays stuck for steps, and spent every
-attempt's whole budget each time), and a drone whose solve as asked failed with no neighbour
-to constrain (its own limits kept it from its beats, not provably) gets
-``UNREACHED_ITERATIONS`` for the next one. The certificate (:func:`swarmgpt.safety.certify`)
-decides whether the result is safe.
+Among the attempts, none is chosen that breaks a limit on its committed rows (the first
+intervals, which the next solves can no longer change) when the previous plan keeps them: the
+drone then keeps its previous plan (level 4), late rather than unsafe; at the next step its
+attempts get ``STUCK_ITERATIONS`` each (a drone stuck in a crowd stays stuck for steps, and spent
+every attempt's whole budget each time), and a drone whose solve as asked failed with no neighbour
+to constrain (its own limits kept it from its beats, not provably) gets ``UNREACHED_ITERATIONS``
+for the next one.
+
+What guarantees safety is the backup (:mod:`swarmgpt.safety.backup`): every drone holds one, its
+committed plan followed for a few instants and then a stop, and every pair of backups is clear and
+every backup keeps every limit over the whole horizon. The chosen plan is committed only if a
+backup of it keeps that true against every other drone's current backup. Otherwise the drone
+solves once more with the drones whose backups it came too near of in its first slots, their
+backups as their predictions; then tries its previous plan on the same terms; and when nothing
+passes, it follows its backup (level 5, ``BRAKING``), which is still clear: every drone that
+changed its own since checked against it. So however the solves went, no step commits a motion
+that breaks a limit or comes too near another drone on a constraint row (the tightened limits
+cover the motion between rows). The certificate
+(:func:`swarmgpt.safety.certify`) decides whether the result is safe.
 
 The state of the filter is data (:class:`FilterState`), a step is a pure jitted function of it,
 and :func:`filter_reference` is the thin shell that loops and reports progress.
@@ -54,6 +65,7 @@ import numpy as np
 from swarmgpt.config import SwarmConfig
 from swarmgpt.errors import ConfigError
 from swarmgpt.motion.types import Reference
+from swarmgpt.safety import backup as backups
 from swarmgpt.safety.flown import dense_from_knots, interpolation_weights
 from swarmgpt.safety.problem import HorizonData, SolverSettings, build_horizon, solver_settings
 from swarmgpt.safety.solver import (DroneProblem, SolveResult, knots_of_plan, plan_violation, solve,
@@ -65,6 +77,10 @@ MIN_DENSE_RATE_HZ = 100.0
 FALLBACK_HOLD = 3
 #: No attempt kept every limit on its committed rows: the drone keeps its previous plan.
 KEPT_PREVIOUS = 4
+#: The committed plan's backup (follow it, then brake) could not be shown to keep every limit and
+#: stay clear of every other drone's backup: the drone follows its current backup
+#: (:mod:`swarmgpt.safety.backup`).
+BRAKING = 5
 #: Level 0 as the fallback loops' start. Strongly typed: from a weakly typed 0 every level, and the
 #: ``kept`` flag of the state, came out weakly typed, and the jitted step compiled the whole step a
 #: second time at its second call (6 s at 200 drones).
@@ -118,7 +134,8 @@ class FilterState(NamedTuple):
     drone's predicted knots for this step, (N, 3, K+1), m. kept: the drone kept its previous
     plan at the last step (no attempt kept the limits), (N,), bool. unreached: its solve as
     asked failed at the last step with no neighbour to constrain (its own limits ruled the beats
-    out), (N,), bool.
+    out), (N,), bool. backup: every drone's backup, p_ref, ṗ_ref, p̈_ref per axis at instants
+    0 … K − 1, (N, 3, 3, K) (:mod:`swarmgpt.safety.backup`).
     """
 
     x: jax.Array
@@ -127,6 +144,7 @@ class FilterState(NamedTuple):
     plans: jax.Array
     kept: jax.Array
     unreached: jax.Array
+    backup: jax.Array
 
 
 class StepInputs(NamedTuple):
@@ -173,8 +191,11 @@ def initial_state(data: HorizonData, positions: np.ndarray, first_track: np.ndar
     # A constant polynomial has every Bernstein coefficient equal to the constant.
     warm = np.repeat(positions[:, :, None], 11, axis=2)
     plans = np.concatenate([positions[:, :, None], first_track], axis=2)
+    # The first backups hover where the drones stand.
+    backup = np.zeros((n, 3, 3, data.ref_rows.shape[1]))
+    backup[:, :, 0] = positions[:, :, None]
     return FilterState(*(jnp.asarray(a) for a in (x, pin, warm, plans, np.zeros(n, dtype=bool),
-                                                   np.zeros(n, dtype=bool))))
+                                                   np.zeros(n, dtype=bool), backup)))
 
 
 def closest_approach(paths: jax.Array, settings: SolverSettings) -> jax.Array:
@@ -251,7 +272,8 @@ def _attempt(data: HorizonData, settings: SolverSettings, problem: DroneProblem,
 
 
 def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow, stuck=False, unreached=False):
-    """Returns the plan to commit, its fallback level, the iterations spent on all attempts and
+    """Returns the plan to propose (the backup check in :func:`filter_step` decides whether it is
+    flown), its fallback level, the iterations spent on all attempts and
     whether the solve as asked failed with no neighbour to constrain (``unreached`` at the next
     step).
 
@@ -263,8 +285,8 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow, stuck=Fal
     (:func:`swarmgpt.safety.solver.plan_violation`), else the best-scoring attempt that does.
     When no attempt does, the drone keeps its previous plan (level ``KEPT_PREVIOUS``) if that
     still does: every neighbour that solved before it in this step planned around that plan, and
-    keeping it can make the drone late, never unsafe. Only when neither keeps the limits is the
-    least-violating of the two committed (its residuals then say by how much)."""
+    keeping it can make the drone late. When neither keeps the limits, the less violating of the
+    two is returned (its residuals say by how much)."""
     def keeps_limits(result: SolveResult):
         return jnp.all(plan_violation(data, problem, settings, result.zeta)[1:] <= 1.0)
 
@@ -307,6 +329,18 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow, stuck=Fal
     result, keep = jax.lax.cond(ok, lambda best: (best, jnp.asarray(False)), previous_if_better, best)
     alone = ~jnp.any(problem.nb_mask)
     return result, jnp.where(keep, KEPT_PREVIOUS, used), spent, ~first.converged & alone
+
+
+class _Proposal(NamedTuple):
+    """A plan put to the backup check: the solve, its fallback level, the iterations spent so far,
+    whether a backup of it was found clear, and that backup's references (3, 3, K) and rows (3, R)."""
+
+    result: SolveResult
+    level: jax.Array
+    spent: jax.Array
+    found: jax.Array
+    references: jax.Array
+    rows: jax.Array
 
 
 def _empty_result(data: HorizonData) -> SolveResult:
@@ -375,7 +409,10 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
     checked, checked_valid = committed_candidates(jnp.einsum("nak,ck->nac", state.plans, data.committed_pos),
                                                   count, settings)
 
-    def one_drone(plans, r):
+    backup_knots = jax.vmap(backups.knots_of_references, in_axes=(None, 0, 0))(data, state.x, state.backup)
+
+    def one_drone(carry, r):
+        plans, backup, backup_rows = carry
         candidates, valid = checked[r], checked_valid[r]
         # Everything the solves need, gathered once: a loop that read the swarm's arrays would
         # copy them at every drone.
@@ -424,12 +461,62 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
         placeholder = (_empty_result(data), _NO_LEVEL, jnp.asarray(False))
         start = (jnp.asarray(0), jnp.arange(m), mask[r], jnp.full(candidates.shape, jnp.inf), placeholder,
                  jnp.asarray(-jnp.inf), jnp.asarray(0))
-        _, _, _, _, (result, level, unreached), _, spent = jax.lax.while_loop(unsettled, solve_once, start)
-        return plans.at[r].set(result.knots), (result.zeta, result.converged, result.score, level, spent,
-                                               result.residuals, unreached)
+        _, slots, slot_mask, _, (result, level, unreached), _, spent = jax.lax.while_loop(unsettled, solve_once, start)
 
-    plans, (zeta, converged, score, level, spent, residuals, unreached) = jax.lax.scan(
-        one_drone, state.plans, jnp.arange(n))
+        # The plan is committed only if a backup of it keeps every limit and stays clear of every
+        # other drone's backup (a pair nearer than that from the start never comes nearer). Else
+        # the drone solves once more around the backups it came too near of; else it keeps its
+        # previous plan, on the same terms; else it follows its backup.
+        required = jnp.where(jnp.arange(n) != r,
+                             jnp.minimum(too_near, backups.clearance(backup_rows[r], backup_rows, settings)), -jnp.inf)
+
+        def gated(result, level, spent):
+            found, references, _, rows = backups.backup_of_plan(data, settings, state.x[r], result.zeta, backup_rows,
+                                                                required)
+            return _Proposal(result, level, spent, found, references, rows)
+
+        def around_backups(result, level, spent, *_):
+            """The plan solved again with the drones whose backups its own came too near of in its
+            first slots, their backups as their predictions."""
+            first = backups.references_of_plan(data, settings, result.zeta, backups.FOLLOW_CHOICES[0])
+            gap = backups.clearance(backups.knots_of_references(data, state.x[r], first) @ data.rows_pos.T,
+                                    backup_rows, settings) - required
+            nearest = smallest(jnp.where(gap < 0, gap, jnp.inf)[None], m)[0]
+            nearest_knots = jax.vmap(backups.knots_of_references, in_axes=(None, 0, 0))(
+                data, state.x[nearest], backup[nearest])
+            key = jnp.concatenate([jnp.where(gap[nearest] < 0, jnp.arange(m, dtype=float), jnp.inf),
+                                   jnp.where(slot_mask, m + jnp.arange(m, dtype=float), jnp.inf)])
+            chosen = smallest(key[None], m)[0]
+            problem = asked._replace(nb_knots=jnp.concatenate([nearest_knots, pool_knots[slots]])[chosen],
+                                     nb_mask=jnp.isfinite(key[chosen]))
+            again, again_level, used, _ = _solve_with_fallbacks(data, settings, problem, slow, kept, unreached_before)
+            return gated(again, again_level, spent + used)
+
+        def previous_plan(result, level, spent, *_):
+            previous = result._replace(zeta=state.warm[r], knots=knots_of_plan(data, asked, state.warm[r]),
+                                       converged=jnp.asarray(False))
+            return gated(previous, jnp.asarray(KEPT_PREVIOUS, dtype=level.dtype), spent)
+
+        proposal = gated(result, level, spent)
+        proposal = jax.lax.cond(proposal.found, lambda *a: _Proposal(*a), around_backups, *proposal)
+        # Only a drone whose own attempts all broke a limit is stuck (STUCK_ITERATIONS): a plan
+        # turned down for its backup may well have converged.
+        stuck = proposal.level == KEPT_PREVIOUS
+        proposal = jax.lax.cond(proposal.found, lambda *a: _Proposal(*a), previous_plan, *proposal)
+        result, level, spent, commit, references, rows = proposal
+        followed = backups.shift(backup[r])
+        pin_next = jnp.where(commit, jnp.einsum("dz,az->ad", data.pin_next, result.zeta), followed[:, :, 0])
+        warm_next = jnp.where(commit, jnp.einsum("zy,ay->az", data.shift, result.zeta),
+                              backups.plan_near(data, followed))
+        carry = (plans.at[r].set(jnp.where(commit, result.knots, backup_knots[r])),
+                 backup.at[r].set(jnp.where(commit, references, backup[r])),
+                 backup_rows.at[r].set(jnp.where(commit, rows, backup_rows[r])))
+        return carry, (pin_next, warm_next, result.converged & commit, result.score,
+                       jnp.where(commit, level, BRAKING), stuck, spent, result.residuals, unreached)
+
+    (plans, backup, _), per_drone = jax.lax.scan(
+        one_drone, (state.plans, state.backup, backup_knots @ data.rows_pos.T), jnp.arange(n))
+    pin_next, warm_next, converged, score, level, stuck, spent, residuals, unreached = per_drone
 
     applied = state.pin[:, :, :2]  # u_k = [p_ref, ṗ_ref] fixed one step ago
     x_next = (jnp.einsum("aij,naj->nai", data.models_A, state.x)
@@ -437,11 +524,12 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
     shifted = jnp.concatenate([plans[:, :, 1:], plans[:, :, -1:]], axis=2)
     next_state = FilterState(
         x=x_next,
-        pin=jnp.einsum("dz,naz->nad", data.pin_next, zeta),
-        warm=jnp.einsum("zy,nay->naz", data.shift, zeta),
+        pin=pin_next,
+        warm=warm_next,
         plans=shifted,
-        kept=level == KEPT_PREVIOUS,
-        unreached=unreached)
+        kept=stuck,
+        unreached=unreached,
+        backup=jax.vmap(backups.shift)(backup))
     stats = StepStats(applied=applied, position=x_next[:, :, 0], iterations=spent,
                       converged=converged, score=score, fallback=level, crowded=crowded, residuals=residuals)
     return next_state, stats

@@ -32,7 +32,7 @@ from swarmgpt.config import GRAVITY, SwarmConfig
 from swarmgpt.safety.bernstein import bernstein_matrix
 from swarmgpt.safety.flown import (STENCIL_HALF_WIDTH, overshoot_bound, sample_fractions,
                                    segment_weights)
-from swarmgpt.safety.model import AxisModel, condensed_positions, crazyflie_models
+from swarmgpt.safety.model import condensed_positions, crazyflie_models
 
 DEGREE = 10  # Bernstein degree of the reference per axis (11 coefficients)
 N_PINNED = 3  # p_ref, ṗ_ref, p̈_ref continuous with the previous plan
@@ -278,6 +278,12 @@ class HorizonData(NamedTuple):
     shift (11, 11): coefficients of τ ↦ p_ref(τ + dt) (the warm start).
     pin_next (3, 11): p_ref, ṗ_ref, p̈_ref at τ = dt (the next step's pinned values).
     models_A (3, 2, 2), models_B (3, 2, 2): per-axis closed-loop model.
+    ref_rows (3, K, 11): p_ref, ṗ_ref, p̈_ref at the control instants 0 … K − 1 (the inputs a plan
+        sends, and the backup plan's reference triples, :mod:`swarmgpt.safety.backup`).
+    P_inputs (3, K+1, 2K): knot positions as a map from the stacked inputs u_0 … u_{K−1}
+        (each [p_ref, ṗ_ref]), per axis; with P_x0 the knots of any reference sequence.
+    fit_eta (n, K): η of the plan whose reference positions at the instants are nearest (least
+        squares) to given ones, with the pinned part taken off first.
     reach_bounded (), bool: the speed rows determine η, so the maps below bound the reach (a
         horizon too short for that has zeros there and no bound).
     reach_speed (3, K+1, R), reach_offset (3, K+1, K+1): every knot position as a function of the
@@ -308,6 +314,9 @@ class HorizonData(NamedTuple):
     pin_next: np.ndarray
     models_A: np.ndarray
     models_B: np.ndarray
+    ref_rows: np.ndarray
+    P_inputs: np.ndarray
+    fit_eta: np.ndarray
     reach_bounded: np.ndarray
     reach_speed: np.ndarray
     reach_offset: np.ndarray
@@ -397,11 +406,6 @@ def family_operators(horizon: int, dt: float, subsamples: int = 1) -> dict[str, 
     return ops
 
 
-def _axis_knot_maps(model: AxisModel, inputs_of_zeta: np.ndarray, horizon: int) -> tuple[np.ndarray, np.ndarray]:
-    Sx, Su = condensed_positions(model, horizon)
-    return Sx, Su @ inputs_of_zeta
-
-
 def build_horizon(settings: SolverSettings) -> HorizonData:
     """Assemble the constant matrices for ``settings`` (pure numpy, ~1 ms)."""
     K, dt = settings.horizon, settings.dt
@@ -422,9 +426,11 @@ def build_horizon(settings: SolverSettings) -> HorizonData:
     ops = family_operators(K, dt, settings.subsamples)
     models = crazyflie_models(1.0 / dt)
     w_box, w_speed, w_accel = limit_penalty_weights()
-    P_eta, P_pin, P_x0, hessians, S_fixed, S_pos, input_smooth = [], [], [], [], [], [], []
+    P_eta, P_pin, P_x0, P_inputs, hessians, S_fixed, S_pos, input_smooth = [], [], [], [], [], [], [], []
     for model in models:
-        Sx, Pz = _axis_knot_maps(model, inputs_of_zeta, K)
+        Sx, Su = condensed_positions(model, K)
+        Pz = Su @ inputs_of_zeta
+        P_inputs.append(Su)
         Pe = Pz @ null
         P_eta.append(Pe)
         P_pin.append(Pz @ pin_inverse)
@@ -460,6 +466,7 @@ def build_horizon(settings: SolverSettings) -> HorizonData:
         committed_acc=ops["acceleration"][committed],
         shift=shift, pin_next=pin_next,
         models_A=np.stack([m.A for m in models]), models_B=np.stack([m.B for m in models]),
+        ref_rows=np.stack([W0, W1, W2]), P_inputs=np.stack(P_inputs), fit_eta=np.linalg.pinv(W0 @ null),
         reach_bounded=np.asarray(all(r is not None for r in reach)),
         reach_speed=np.stack([np.zeros((K + 1, ops["velocity"].shape[0])) if r is None else r[0] for r in reach]),
         reach_offset=np.stack([np.zeros((K + 1, K + 1)) if r is None else r[1] for r in reach]),

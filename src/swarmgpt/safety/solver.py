@@ -204,20 +204,31 @@ def plan_violation(data: HorizonData, problem: DroneProblem, settings: SolverSet
     knots = knots_of_plan(data, problem, zeta)
     rows = ((data.committed_pos, data.committed_vel, data.committed_acc) if committed_only
             else (data.rows_pos, data.rows_vel, data.rows_acc))
-    values = _knot_values(knots, problem.wp_rows, problem.nb_knots, data._replace(
-        rows_pos=rows[0], rows_vel=rows[1], rows_acc=rows[2]), settings)
+    limits = limit_violation(knots, rows, settings)
+    waypoint = jnp.max(jnp.abs(knots @ problem.wp_rows.T - problem.wp_target) * problem.wp_mask[None, :], initial=0.0)
+    theta = jnp.asarray(settings.theta)[None, :, None]
+    scaled = (knots @ rows[0].T - problem.nb_knots @ rows[0].T) / theta
+    collision = jnp.max(jnp.maximum(1.0 - jnp.linalg.norm(scaled, axis=1), 0.0) * problem.nb_mask[:, None],
+                        initial=0.0)
+    return jnp.concatenate([waypoint[None] / settings.tol_waypoint, limits,
+                            collision[None] / settings.tol_collision])
+
+
+def limit_violation(knots: jax.Array, rows: tuple[jax.Array, jax.Array, jax.Array],
+                    settings: SolverSettings) -> jax.Array:
+    """How far the knots ``knots`` (3, K+1) break the room, speed, acceleration and thrust limits
+    on the rows ``rows`` (flown position, velocity and acceleration weights, each (R, K+1)),
+    relative to each family's tolerance: shape (4,), ≤ 1 where the limit is kept."""
+    pos, vel, acc = (knots @ r.T for r in rows)
     lo, hi = jnp.asarray(settings.box_lo)[:, None], jnp.asarray(settings.box_hi)[:, None]
-    thrust = jnp.linalg.norm(values.thrust, axis=0)
+    thrust = jnp.linalg.norm(acc + jnp.array([0.0, 0.0, GRAVITY])[:, None], axis=0)
     gaps = jnp.stack([
-        jnp.max(jnp.abs(values.waypoint - problem.wp_target) * problem.wp_mask[None, :], initial=0.0),
-        jnp.max(jnp.maximum(jnp.maximum(lo - values.box, values.box - hi), 0.0)),
-        jnp.max(jnp.maximum(jnp.linalg.norm(values.speed, axis=0) - settings.v_max, 0.0)),
-        jnp.max(jnp.maximum(jnp.linalg.norm(values.accel, axis=0) - settings.a_max, 0.0)),
+        jnp.max(jnp.maximum(jnp.maximum(lo - pos, pos - hi), 0.0)),
+        jnp.max(jnp.maximum(jnp.linalg.norm(vel, axis=0) - settings.v_max, 0.0)),
+        jnp.max(jnp.maximum(jnp.linalg.norm(acc, axis=0) - settings.a_max, 0.0)),
         jnp.max(jnp.maximum(jnp.maximum(thrust - settings.thrust_max, settings.thrust_min - thrust), 0.0)),
-        jnp.max(jnp.maximum(1.0 - jnp.linalg.norm(values.collision, axis=1), 0.0)
-                * problem.nb_mask[:, None], initial=0.0),
     ])
-    return gaps / _tolerances(settings)
+    return gaps / _tolerances(settings)[1:5]
 
 
 def knots_of_plan(data: HorizonData, problem: DroneProblem, zeta: jax.Array) -> jax.Array:

@@ -34,8 +34,9 @@ class Trajectories:
         residual: the largest constraint residual of each solve relative to its family's
             tolerance, shape (S, n_drones) (≤ 1 when converged).
         fallback: which fallback (0 none, 1 soft waypoints, 2 slow down, 3 hold, 4 kept its
-            previous plan: no attempt kept the limits where it is about to be flown) each solve
-            used, shape (S, n_drones), int.
+            previous plan: no attempt kept the limits where it is about to be flown, or no
+            attempt had a backup clear of the other drones', 5 followed its backup: it braked)
+            each solve used, shape (S, n_drones), int.
         crowded: where more drones were near a drone than the filter constrains
             (``[filter] max_neighbours``), shape (S, n_drones), bool; None for trajectories
             saved before it was recorded.
