@@ -103,14 +103,37 @@ def test_a_plan_is_given_the_first_backup_that_is_clear():
     def parked(where):
         return jnp.broadcast_to(jnp.asarray(where, dtype=float)[:, None], (3, data.rows_pos.shape[0]))[None]
 
-    required = jnp.asarray([1.0 - settings.tol_collision])
+    floor = jnp.asarray([1.0 - settings.tol_collision])
+    far = jnp.full((3, data.rows_pos.shape[0]), 100.0)  # where the drone's current backup is: far away
     follow_8 = backups.references_of_plan(data, settings, zeta, 8)
     rest_8 = np.asarray(backups.knots_of_references(data, x0, follow_8))[:, -1]
-    found, references, knots, rows = backups.backup_of_plan(data, settings, x0, zeta, parked(rest_8), required)
+    found, references, knots, rows = backups.backup_of_plan(data, settings, x0, zeta, parked(rest_8), far, floor)
     assert bool(found)
-    assert float(backups.clearance(rows, parked(rest_8), settings)[0]) >= float(required[0])
+    assert float(backups.clearance(rows, parked(rest_8), settings)[0]) >= float(floor[0])
     assert np.asarray(knots)[0, -1] < rest_8[0] - 0.2  # it stops short
-    found, *_ = backups.backup_of_plan(data, settings, x0, zeta, parked(start + [0.3, 0.0, 0.0]), required)
+    found, *_ = backups.backup_of_plan(data, settings, x0, zeta, parked(start + [0.3, 0.0, 0.0]), far, floor)
+    assert not bool(found)
+
+
+def test_a_pair_nearer_than_the_floor_may_stay_as_near_but_come_no_nearer():
+    """Two drones hovering 0.2 m apart side by side (scaled 0.70, below 1 − tol, as on close ground
+    spots): a backup that holds that distance is clear, one that closes in is not, and without
+    the current backup that near (a requirement of 1 − tol) neither is."""
+    settings, data = _setup(grid(4, 0.8, 1.0))
+    start = np.array([0.0, 0.0, 1.0])
+    x0 = jnp.asarray(np.stack([start, np.zeros(3)], axis=1))
+    hover = jnp.asarray(np.repeat(start[:, None], 11, axis=1))
+    rows_of = lambda where: jnp.broadcast_to(jnp.asarray(where, dtype=float)[:, None],  # noqa: E731
+                                             (3, data.rows_pos.shape[0]))
+    here, neighbour = rows_of(start), rows_of(start + [0.2, 0.0, 0.0])[None]
+    floor = jnp.asarray([1.0 - settings.tol_collision])
+    assert float(backups.requirement(here, neighbour, floor, settings)[0]) == pytest.approx(0.2 / settings.theta[0])
+    found, *_ = backups.backup_of_plan(data, settings, x0, hover, neighbour, here, floor)
+    assert bool(found)
+    toward = hover.at[0].set(jnp.linspace(0.0, 0.1, 11))  # drifts 0.1 m toward the neighbour
+    found, *_ = backups.backup_of_plan(data, settings, x0, toward, neighbour, here, floor)
+    assert not bool(found)
+    found, *_ = backups.backup_of_plan(data, settings, x0, hover, neighbour, rows_of([9.0, 9.0, 1.0]), floor)
     assert not bool(found)
 
 

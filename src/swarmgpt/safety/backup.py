@@ -107,8 +107,16 @@ def plan_near(data: HorizonData, references: jax.Array) -> jax.Array:
 def clearance(rows: jax.Array, others: jax.Array, settings: SolverSettings) -> jax.Array:
     """Smallest Θ′-scaled distance, over the rows, between positions ``rows`` (3, R) and each of
     ``others`` (N, 3, R), m: shape (N,)."""
-    theta = jnp.asarray(settings.theta)[None, :, None]
-    return jnp.min(jnp.linalg.norm((others - rows[None]) / theta, axis=1), axis=1)
+    scaled = (others - rows[None]) / jnp.asarray(settings.theta)[None, :, None]
+    # One square root per drone, after the minimum (the filter runs this for every drone).
+    return jnp.sqrt(jnp.min(jnp.sum(scaled * scaled, axis=1), axis=1))
+
+
+def requirement(current: jax.Array, others: jax.Array, floor: jax.Array, settings: SolverSettings) -> jax.Array:
+    """The scaled distance (N,) a drone's new backup must keep from each of ``others`` (N, 3, R):
+    ``floor`` (N,), or, from a drone its current backup ``current`` (3, R) comes nearer to, no
+    nearer than that."""
+    return jnp.minimum(floor, clearance(current, others, settings))
 
 
 def keeps_limits(data: HorizonData, settings: SolverSettings, knots: jax.Array) -> jax.Array:
@@ -117,10 +125,13 @@ def keeps_limits(data: HorizonData, settings: SolverSettings, knots: jax.Array) 
 
 
 def backup_of_plan(data: HorizonData, settings: SolverSettings, x0: jax.Array, zeta: jax.Array,
-                   others: jax.Array, required: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+                   others: jax.Array, current: jax.Array,
+                   floor: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
     """The first backup of the plan ``zeta`` (3, 11) (follow it for each of ``FOLLOW_CHOICES`` in
-    turn, then brake) that keeps every limit and keeps at least ``required`` (N,) scaled distance
-    from each of the other backups' rows ``others`` (N, 3, R), m, for a drone at ``x0`` (3, 2).
+    turn, then brake) that keeps every limit and keeps the :func:`requirement` from each of the
+    other backups' rows ``others`` (N, 3, R), m, for a drone at ``x0`` (3, 2) whose current backup
+    has the rows ``current`` (3, R). The requirement is worked out only for a backup that comes
+    nearer than ``floor`` (N,) to some drone: most are clear of every drone by more.
 
     Returns:
         found (bool), and the backup's references (3, 3, K), knots (3, K+1) and rows (3, R) (the
@@ -133,7 +144,10 @@ def backup_of_plan(data: HorizonData, settings: SolverSettings, x0: jax.Array, z
         references = references_of_plan(data, settings, zeta, follows[i], shares[i])
         knots = knots_of_references(data, x0, references)
         rows = knots @ data.rows_pos.T
-        found = jnp.all(clearance(rows, others, settings) >= required) & keeps_limits(data, settings, knots)
+        gaps = clearance(rows, others, settings)
+        clear = jax.lax.cond(jnp.all(gaps >= floor), lambda: jnp.asarray(True),
+                             lambda: jnp.all(gaps >= requirement(current, others, floor, settings)))
+        found = clear & keeps_limits(data, settings, knots)
         return found, references, knots, rows
 
     def next_choice(carry):
