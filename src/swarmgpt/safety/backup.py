@@ -107,9 +107,8 @@ def plan_near(data: HorizonData, references: jax.Array) -> jax.Array:
 def clearance(rows: jax.Array, others: jax.Array, settings: SolverSettings) -> jax.Array:
     """Smallest Θ′-scaled distance, over the rows, between positions ``rows`` (3, R) and each of
     ``others`` (N, 3, R), m: shape (N,)."""
-    scaled = (others - rows[None]) / jnp.asarray(settings.theta)[None, :, None]
-    # One square root per drone, after the minimum (the filter runs this for every drone).
-    return jnp.sqrt(jnp.min(jnp.sum(scaled * scaled, axis=1), axis=1))
+    theta = jnp.asarray(settings.theta)[None, :, None]
+    return jnp.min(jnp.linalg.norm((others - rows[None]) / theta, axis=1), axis=1)
 
 
 def requirement(current: jax.Array, others: jax.Array, floor: jax.Array, settings: SolverSettings) -> jax.Array:

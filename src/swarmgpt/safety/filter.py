@@ -333,15 +333,13 @@ def _solve_with_fallbacks(data, settings, problem: DroneProblem, slow, stuck=Fal
 
 class _Proposal(NamedTuple):
     """A plan put to the backup check: the solve, its fallback level, the iterations spent so far,
-    whether a backup of it was found clear, and that backup's references (3, 3, K), knots (3, K+1)
-    and rows (3, R)."""
+    whether a backup of it was found clear, and that backup's references (3, 3, K) and rows (3, R)."""
 
     result: SolveResult
     level: jax.Array
     spent: jax.Array
     found: jax.Array
     references: jax.Array
-    knots: jax.Array
     rows: jax.Array
 
 
@@ -415,9 +413,7 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
     rows_before = knots_before @ data.rows_pos.T
 
     def one_drone(carry, r):
-        # The backups are carried as knots and rows, what the checks read; their references (the
-        # largest array) only leave the scan.
-        plans, backup_knots, backup_rows = carry
+        plans, backup, backup_rows = carry
         candidates, valid = checked[r], checked_valid[r]
         # Everything the solves need, gathered once: a loop that read the swarm's arrays would
         # copy them at every drone.
@@ -475,9 +471,9 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
         floor = jnp.where(jnp.arange(n) != r, too_near, -jnp.inf)
 
         def gated(result, level, spent):
-            found, references, knots, rows = backups.backup_of_plan(data, settings, state.x[r], result.zeta,
-                                                                    backup_rows, rows_before[r], floor)
-            return _Proposal(result, level, spent, found, references, knots, rows)
+            found, references, _, rows = backups.backup_of_plan(data, settings, state.x[r], result.zeta,
+                                                                backup_rows, rows_before[r], floor)
+            return _Proposal(result, level, spent, found, references, rows)
 
         def around_backups(result, level, spent, *_):
             """The plan solved again with the drones whose backups its own came too near of in its
@@ -487,7 +483,8 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
                                     backup_rows, settings) - backups.requirement(rows_before[r], backup_rows, floor,
                                                                                   settings)
             nearest = smallest(jnp.where(gap < 0, gap, jnp.inf)[None], m)[0]
-            nearest_knots = backup_knots[nearest]
+            nearest_knots = jax.vmap(backups.knots_of_references, in_axes=(None, 0, 0))(
+                data, state.x[nearest], backup[nearest])
             key = jnp.concatenate([jnp.where(gap[nearest] < 0, jnp.arange(m, dtype=float), jnp.inf),
                                    jnp.where(slot_mask, m + jnp.arange(m, dtype=float), jnp.inf)])
             chosen = smallest(key[None], m)[0]
@@ -507,7 +504,7 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
         # turned down for its backup may well have converged.
         stuck = proposal.level == KEPT_PREVIOUS
         proposal = jax.lax.cond(proposal.found, lambda *a: _Proposal(*a), previous_plan, *proposal)
-        result, level, spent, commit, references, knots, rows = proposal
+        result, level, spent, commit, references, rows = proposal
         followed = backups.shift(state.backup[r])
         pin_next = jnp.where(commit, jnp.einsum("dz,az->ad", data.pin_next, result.zeta), followed[:, :, 0])
         warm_next = jnp.where(commit, jnp.einsum("zy,ay->az", data.shift, result.zeta),
@@ -516,15 +513,15 @@ def filter_step(data: HorizonData, settings: SolverSettings, state: FilterState,
         # carried arrays are only read by the checks and written in place (a read beside the
         # write made XLA copy them at every drone).
         carry = (plans.at[r].set(jnp.where(commit, result.knots, knots_before[r])),
-                 backup_knots.at[r].set(jnp.where(commit, knots, knots_before[r])),
+                 backup.at[r].set(jnp.where(commit, references, state.backup[r])),
                  backup_rows.at[r].set(jnp.where(commit, rows, rows_before[r])))
-        return carry, (jnp.where(commit, references, state.backup[r]), pin_next, warm_next,
+        return carry, (pin_next, warm_next,
                        result.converged & commit, result.score, jnp.where(commit, level, BRAKING), stuck, spent,
                        result.residuals, unreached)
 
-    (plans, _, _), per_drone = jax.lax.scan(
-        one_drone, (state.plans, knots_before, rows_before), jnp.arange(n))
-    backup, pin_next, warm_next, converged, score, level, stuck, spent, residuals, unreached = per_drone
+    (plans, backup, _), per_drone = jax.lax.scan(
+        one_drone, (state.plans, state.backup, rows_before), jnp.arange(n))
+    pin_next, warm_next, converged, score, level, stuck, spent, residuals, unreached = per_drone
 
     applied = state.pin[:, :, :2]  # u_k = [p_ref, ṗ_ref] fixed one step ago
     x_next = (jnp.einsum("aij,naj->nai", data.models_A, state.x)
