@@ -26,18 +26,23 @@ attempt kept every limit where it was about to be flown, and where it followed i
 no plan's backup could be shown clear), the filter's wall time (after a compile run of the same swarm
 size and settings; with ``--repeat`` the least of that many runs, the codes taking turns, as the
 timing on a shared machine drifts by tens of percent over minutes) and ms per drone per control
-step. The certificate is today's for both.
+step. The certificate is today's for both. With ``--budgets`` every scene is filtered once per
+budget of iterations per solve: dense crossings are chaotic (a change in rounding or in one
+iteration count grows about fourfold per step), so one run certified or late is one draw, and the
+share over nearby budgets is the figure to compare.
 
     python bench/suite.py                                # everything, baseline 494b356
     python bench/suite.py --scenes cross8 mirror64 --envelopes default
     python bench/suite.py --sizes 10 50 --baseline none  # today's code only, no 200-drone scenes
     python bench/suite.py --scenes mirror196 --repeat 3  # the timing the least of 3 runs
+    python bench/suite.py --scenes mirror144 mirror169 --envelopes default --budgets 570 600 630
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 import os
 import sys
@@ -168,16 +173,21 @@ class Code:
     def __init__(self, label: str, package):
         self.label, self.package, self.compiled = label, package, set()
 
-    def config(self, reference: Reference, radii) -> object:
+    def config(self, reference: Reference, radii, budget: int | None = None) -> object:
+        """The scene's swarm at the envelope ``radii``, with ``budget`` iterations per solve
+        (default: the configuration's)."""
         cfg = self.package.config
         start = np.asarray(reference.pos[:, 0], dtype=float)
         arena = arena_for(np.concatenate([start, reference.waypoint_pos.reshape(-1, 3)]))
-        return cfg.SwarmConfig(positions=start, arena=cfg.Arena(arena.min, arena.max), radii=tuple(radii))
+        config = cfg.SwarmConfig(positions=start, arena=cfg.Arena(arena.min, arena.max), radii=tuple(radii))
+        if budget is None:
+            return config
+        return dataclasses.replace(config, filter=dataclasses.replace(config.filter, max_iterations=budget))
 
-    def filter(self, reference: Reference, radii) -> tuple[Trajectories, float]:
+    def filter(self, reference: Reference, radii, budget: int | None = None) -> tuple[Trajectories, float]:
         ref = _convert(reference, self.package.motion.types.Reference)
-        config = self.config(reference, radii)
-        key = (reference.n_drones, tuple(radii))
+        config = self.config(reference, radii, budget)
+        key = (reference.n_drones, tuple(radii), budget)
         if key not in self.compiled:
             start = np.asarray(reference.pos[:, 0], dtype=float)
             hover = scenes.reference_from_waypoints(np.array([0.0, 1.0]), np.stack([start, start], axis=1))
@@ -234,6 +244,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--baseline", default="494b356", help="git revision to compare with, or 'none'")
     parser.add_argument("--repeat", type=int, default=1,
                         help="filter runs per scene, envelope and code, in turns; the timing is the least")
+    parser.add_argument("--budgets", type=int, nargs="*", default=None,
+                        help="iterations per solve, one run each (default: the configuration's, 600); a "
+                             "dense crossing is chaotic, so the share certified over nearby budgets "
+                             "(570 600 630) says more than one run")
     args = parser.parse_args(argv)
     repeat = max(1, args.repeat)
     codes = [Code("today", swarmgpt)]
@@ -245,16 +259,17 @@ def main(argv: list[str] | None = None) -> None:
     for name, _, build in scene_list(args.sizes, args.seeds):
         if args.scenes and name not in args.scenes:
             continue
-        for envelope in args.envelopes:
+        for envelope, budget in itertools.product(args.envelopes, args.budgets or [None]):
             reference = build(ENVELOPES[envelope])
             runs = {code.label: [] for code in codes}
             for _ in range(repeat):
                 for code in codes:
-                    runs[code.label].append(code.filter(reference, ENVELOPES[envelope]))
+                    runs[code.label].append(code.filter(reference, ENVELOPES[envelope], budget))
             for code in codes:
                 trajectories = runs[code.label][0][0]
                 row = measure(code, name, reference, envelope, trajectories,
                               min(wall for _, wall in runs[code.label]))
+                row["max_iterations"] = budget or code.config(reference, ENVELOPES[envelope]).filter.max_iterations
                 # The rows describe the first run; the filter is deterministic, which this checks.
                 row["runs"] = len(runs[code.label])
                 row["runs_identical"] = all(np.array_equal(t.pos, trajectories.pos) for t, _ in runs[code.label])
