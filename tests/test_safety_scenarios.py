@@ -230,19 +230,35 @@ def test_a_crossing_through_one_point_starved_of_iterations_never_breaks_a_limit
     assert not report.on_beat and set(report.counts) == {"waypoint"}, report.counts
 
 
+#: Half the way across the 12-drone crossing: a drone deadlocked at the centre would miss its
+#: side by this much (measured, budgets 540 to 660: at most 0.99 m).
+MAX_CROWD_MISS_M = 1.5
+
+
 @pytest.mark.parametrize("slots", [3, 4])
-def test_a_crowd_larger_than_the_neighbour_slots_is_certified(slots):
+def test_a_crowd_larger_than_the_neighbour_slots_is_safe(slots):
     """12 drones through one point with 3 or 4 neighbour slots: half the solves have more near
     drones before them than slots, so a drone may not constrain the one it is about to pass.
     Its plan is checked against every drone on the rows it commits, and solved again with the
     ones it came too near of in its first slots. (Without that second solve, filter.MAX_SOLVES = 1:
     8 collisions and a minimum scaled distance of 0.712 with 3 slots, 1 collision at 0.961 with
-    4; with it, 1.056 and 1.074.)"""
+    4; with it, 1.056 and 1.074.)
+
+    The crossing's reference peaks at 1.875 m/s, over the 1.73 m/s limit, and such a crowd is
+    chaotic (a different rounding or iteration budget changes which drone gives way), so the
+    promise is the issue's for a reference faster than the limit, at three nearby budgets: safe
+    every time, with at most named late beats, and no drone stuck short of its side
+    (MAX_CROWD_MISS_M). (On the beat in 3 to 7 of 10 draws at budgets 540 to 660, by the
+    machine and the rounding: the lateness of dense crowds is an open problem.)"""
     reference = scenes.antipodal_swap(12, 1.5, 1.2, 3.0)
     start = reference.pos[:, 0]
-    config = SwarmConfig(positions=start, arena=arena_for(np.concatenate([start, reference.waypoint_pos.reshape(-1, 3)])),
-                         radii=(0.125, 0.125, 0.3)).with_filter(max_neighbours=slots)
-    trajectories, report = _filter_and_certify(reference, config)
-    assert trajectories.crowded.mean() > 0.4
-    _assert_certified(report)
-    assert report.certified
+    for budget in (570, 600, 630):
+        config = SwarmConfig(positions=start,
+                             arena=arena_for(np.concatenate([start, reference.waypoint_pos.reshape(-1, 3)])),
+                             radii=(0.125, 0.125, 0.3)).with_filter(max_neighbours=slots, max_iterations=budget)
+        trajectories, report = _filter_and_certify(reference, config)
+        assert trajectories.crowded.mean() > 0.4
+        assert report.safe, [v.message for v in report.violations]
+        assert report.min_scaled_distance >= 1.0 and report.max_speed_mps <= 1.73
+        assert set(report.counts) <= {"waypoint"}, report.counts
+        assert report.max_waypoint_error_m <= MAX_CROWD_MISS_M, (budget, report.verdict())

@@ -14,7 +14,7 @@ from swarmgpt.safety.bernstein import bernstein_matrix
 from swarmgpt.safety.flown import dense_from_knots, interpolation_weights
 from swarmgpt.safety.model import A_XY, B_XY, AxisModel, condensed_positions, crazyflie_models, rollout, unit_gain
 from swarmgpt.safety.problem import DEGREE, build_horizon, family_operators, solver_settings
-from swarmgpt.safety.solver import (DroneProblem, am_iteration, initial_iterate, penalty_weights, prepare,
+from swarmgpt.safety.solver import (DroneProblem, am_iteration, initial_iterate, penalty_weights, prepare, solve,
                                      split_families)
 
 
@@ -243,6 +243,18 @@ def test_one_am_iteration_equals_a_dense_least_squares_solve():
             np.asarray(aux.collision[0, a]) - (ops["position"] @ off - nb) / theta[a], rho * weights.collision)
         eta, *_ = np.linalg.lstsq(np.concatenate(rows), np.concatenate(rhs), rcond=None)
         np.testing.assert_allclose(np.asarray(it1.eta[a]), eta, rtol=1e-7, atol=1e-8)
+
+
+def test_the_solver_iteration_loop_compiles_as_one_kernel():
+    """swarmgpt raises XLA's small-loop threshold (swarmgpt.XLA_SMALL_LOOP_BYTES) so that the
+    solver's while loop runs as one compiled kernel (bench/xla_loops.py: 18 % less time per
+    iteration): a library call in the loop body (LAPACK, say) would quietly undo it."""
+    import jax
+
+    _, settings, data = _two_drones()
+    problem = _hover_problem(settings, [0.0, 0.0, 1.0], [0.0, 2.0, 1.0])
+    compiled = jax.jit(lambda p: solve(data, p, settings).zeta).lower(problem).compile().as_text()
+    assert 'xla_cpu_small_call="true"' in compiled
 
 
 # --- Fallbacks -----------------------------------------------------------------------------------

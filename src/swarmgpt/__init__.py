@@ -20,3 +20,16 @@ _os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 # persistent compilation cache on these CPUs (tuning flags differ, the ISA does not): hundreds
 # of lines of noise per run. Real failures still raise Python exceptions.
 _os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
+
+#: Bytes a loop may move for XLA's CPU backend to compile it whole (with no library call in it)
+#: rather than dispatch each operation of its body separately: the safety solver's iteration
+#: loop is far above XLA's own threshold and spends much of each iteration on dispatch. Compiled
+#: whole, an iteration takes 18 % less time (bench/xla_loops.py). XLA reads its flags once, when
+#: JAX starts its CPU client, so this is set here, before anything imports JAX; a user's own
+#: ``xla_backend_extra_options`` in ``XLA_FLAGS`` wins, and ``SWARMGPT_XLA_DEFAULTS=1`` keeps
+#: XLA's defaults.
+XLA_SMALL_LOOP_BYTES = 1_000_000_000
+if not _os.environ.get("SWARMGPT_XLA_DEFAULTS") and "xla_backend_extra_options" not in _os.environ.get("XLA_FLAGS", ""):
+    _os.environ["XLA_FLAGS"] = " ".join(filter(None, [
+        _os.environ.get("XLA_FLAGS"),
+        f"--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold={XLA_SMALL_LOOP_BYTES}"]))

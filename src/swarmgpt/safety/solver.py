@@ -13,11 +13,14 @@ linear solve uses the structure of the problem: per axis the matrix is H + ρ S 
 Hessian (constant) and S = Σ_f G_fᵀG_f (constant within a solve: all neighbours share one G, so
 their terms sum), so one eigendecomposition of L⁻¹ S L⁻ᵀ per axis and solve turns every
 iteration's solve into a scaling of its eigen-coordinates z (η = T z), whatever ρ is. With
-every family's rows stacked into one map from z (the lift, :class:`SolveContext`), an
-iteration is two products, the lift's transpose on the targets and the lift on z, and a few
-elementwise loops over the families stacked as two grids (:class:`_Grid`).
+every family's distinct rows stacked into one map from z (the lift, :class:`SolveContext`,
+each row once: :class:`_Layout`), an iteration is two products, the transpose of the lift's
+constrained rows on the targets and the lift on z, and a few elementwise loops over the
+families stacked as two grids (:class:`_Grid`).
 
 All functions are pure and jit-able; shapes are fixed (neighbours and waypoints are masked).
+Nothing in the iteration calls a library (LAPACK stays in :func:`prepare`): XLA then compiles
+the whole loop as one kernel (``swarmgpt.XLA_SMALL_LOOP_BYTES``).
 """
 
 from __future__ import annotations
@@ -126,6 +129,51 @@ def _pad(x: jax.Array, width: int, axis: int = -1) -> jax.Array:
     widths = [(0, 0)] * x.ndim
     widths[axis] = (0, width - x.shape[axis])
     return jnp.pad(x, widths)
+
+
+class _Layout(NamedTuple):
+    """How the rows grid's slots sit among the lift's distinct rows.
+
+    The lift holds each row once, C = W + 3R + n + (K+1) of them: the waypoint, position,
+    velocity and acceleration rows, then η and the knots. The grid repeats the acceleration
+    rows (acceleration and thrust) and pads every slot to B, so a product over the grid would
+    do 7B rows of work where C are distinct (441 against 251 with the defaults); the first
+    ``constrained`` = W + 3R rows are the only ones with targets.
+
+    counts: real entries per grid slot (W, R, R, R, R, n, K+1); width: B.
+    """
+
+    counts: tuple[int, ...]
+    width: int
+
+    @property
+    def constrained(self) -> int:
+        return sum(self.counts[:_THRUST])
+
+
+def _layout(data: HorizonData, problem: DroneProblem) -> _Layout:
+    """The layout of this problem's shapes."""
+    R = data.rows_pos.shape[0]
+    return _Layout((problem.wp_mask.shape[0], R, R, R, R, data.P_eta.shape[2], data.P_eta.shape[1]),
+                   _slot_width(data, problem))
+
+
+def _expand(lifted: jax.Array, layout: _Layout) -> jax.Array:
+    """The rows grid (3, 7, B) of the lift's rows ``lifted`` (3, C) (static slices: XLA's
+    gathers cost more than the products they would save)."""
+    starts = dict(zip((_WAYPOINT, _BOX, _SPEED, _ACCEL, _ETA, _KNOTS),
+                      np.cumsum((0,) + tuple(layout.counts[s] for s in (_WAYPOINT, _BOX, _SPEED, _ACCEL, _ETA)))))
+    starts[_THRUST] = starts[_ACCEL]
+    slots = [_pad(lifted[:, starts[s]:starts[s] + count], layout.width) for s, count in enumerate(layout.counts)]
+    return jnp.stack(slots, axis=1)
+
+
+def _gather_targets(targets: jax.Array, layout: _Layout) -> jax.Array:
+    """The targets of the grid (3, 7, B) on the lift's constrained rows (3, W + 3R): the
+    transpose of :func:`_expand` there (the acceleration rows take the thrust slot's too)."""
+    W, R = layout.counts[_WAYPOINT], layout.counts[_BOX]
+    return jnp.concatenate([targets[:, _WAYPOINT, :W], targets[:, _BOX, :R], targets[:, _SPEED, :R],
+                            targets[:, _ACCEL, :R] + targets[:, _THRUST, :R]], axis=1)
 
 
 def stack_families(f: _Families, width: int) -> _Grid:
@@ -358,12 +406,13 @@ class SolveContext(NamedTuple):
     """What stays fixed during one solve (grids of slot width B, see :class:`_Grid`).
 
     offset: knot positions at η = 0, (3, K+1). zeta_pinned: ζ at η = 0, (3, 11).
-    rows: the rows grid's linear part as a map from η, (3, 7, B, n): waypoint, position,
-        velocity, acceleration rows (twice: acceleration and thrust), the identity and P_eta.
+    rows: the rows grid's distinct linear rows as a map from η, (3, C, n) (:class:`_Layout`):
+        waypoint, position, velocity and acceleration rows, the identity and P_eta.
     mu, lift, gradient: the per-axis factorisation M(ρ)⁻¹ = T diag(1/(1+ρμ)) Tᵀ, μ (3, n), in
-        its eigen-coordinates z (η = T z): lift = rows T (3, 7, B, n) and the cost gradient at
-        η = 0 as Tᵀ ∇ (3, n). An iteration then needs one product with the lift's transpose (the
-        right-hand side) and one with the lift (every row, the knots and η), whatever ρ is.
+        its eigen-coordinates z (η = T z): lift = rows T (3, C, n) and the cost gradient at
+        η = 0 as Tᵀ ∇ (3, n). An iteration then needs one product with the transpose of the
+        lift's constrained rows (the right-hand side) and one with the lift (every row, the
+        knots and η), whatever ρ is.
     base: the families' values at η = 0. weight: each entry's penalty weight
         (:func:`penalty_weights`, broadcast). mask: 1 where an entry is enforced, 0 on padding
         and on the knot and η slots. All grids.
@@ -397,8 +446,7 @@ def prepare(data: HorizonData, problem: DroneProblem, settings: SolverSettings) 
     T = jnp.swapaxes(chol_inverse, 1, 2) @ U
     width = _slot_width(data, problem)
     identity = jnp.broadcast_to(jnp.eye(T.shape[2]), T.shape)
-    rows = jnp.stack([_pad(G, width, axis=1) for G in
-                      (G_wp, data.G_pos, data.G_vel, data.G_acc, data.G_acc, identity, data.P_eta)], axis=1)
+    rows = jnp.concatenate([G_wp, data.G_pos, data.G_vel, data.G_acc, identity, data.P_eta], axis=1)
     families = _knot_values(offset, problem.wp_rows, problem.nb_knots, data, settings)
     w = penalty_weights(settings)
     # The η and knot slots are masked: any weight but 0 (λ/(ρw) must stay 0 there) will do.
@@ -408,7 +456,7 @@ def prepare(data: HorizonData, problem: DroneProblem, settings: SolverSettings) 
     mask = stack_families(masks, width)
     return SolveContext(
         offset=offset, zeta_pinned=jnp.einsum("zp,ap->az", data.pin_inverse, problem.pin), rows=rows, mu=mu,
-        lift=jnp.einsum("asbn,anm->asbm", rows, T), gradient=jnp.einsum("anm,an->am", T, gradient0),
+        lift=jnp.einsum("acn,anm->acm", rows, T), gradient=jnp.einsum("anm,an->am", T, gradient0),
         base=stack_families(families, width), weight=weight, mask=mask, waypoints=_pad(problem.wp_target, width))
 
 
@@ -419,7 +467,7 @@ def initial_iterate(data: HorizonData, problem: DroneProblem, settings: SolverSe
     The best iterate so far is the shifted previous plan (see :func:`solve`)."""
     def at(zeta):
         eta = (zeta - ctx.zeta_pinned) @ data.null
-        values = _values(jnp.einsum("asbn,an->asb", ctx.rows, eta), ctx, settings)
+        values = _values(_expand(jnp.einsum("acn,an->ac", ctx.rows, eta), _layout(data, problem)), ctx, settings)
         return eta, values, _project(values, ctx, settings)
 
     eta0, values0, aux0 = at(problem.warm)
@@ -442,10 +490,11 @@ def am_iteration(data: HorizonData, problem: DroneProblem, settings: SolverSetti
     rho = it.rho
     target = jax.tree_util.tree_map(lambda h, c, lam, m, w: (rho * w * (h - c) - lam) * m,
                                     it.aux, ctx.base, it.lam, ctx.mask, ctx.weight)
-    # Contract over the flattened grid (a bitcast): over (slot, entry) XLA would transpose the lift.
-    lift = ctx.lift.reshape(ctx.lift.shape[0], -1, ctx.lift.shape[-1])
-    rhs = jnp.einsum("aln,al->an", lift, _row_targets(target, settings).reshape(lift.shape[:2])) - ctx.gradient
-    values = _values(jnp.einsum("asbn,an->asb", ctx.lift, rhs / (1.0 + rho * ctx.mu)), ctx, settings)
+    layout = _layout(data, problem)
+    targets = _gather_targets(_row_targets(target, settings), layout)
+    rhs = jnp.einsum("acn,ac->an", ctx.lift[:, :layout.constrained], targets) - ctx.gradient
+    lifted = jnp.einsum("acn,an->ac", ctx.lift, rhs / (1.0 + rho * ctx.mu))
+    values = _values(_expand(lifted, layout), ctx, settings)
     alpha = settings.relaxation
     relaxed = jax.tree_util.tree_map(lambda v, h: alpha * v + (1.0 - alpha) * h, values, it.aux)
     # One division per slot, not per entry (see _values).
