@@ -247,7 +247,7 @@ def test_one_am_iteration_equals_a_dense_least_squares_solve():
 
 def test_the_solver_iteration_loop_compiles_as_one_kernel():
     """swarmgpt raises XLA's small-loop threshold (swarmgpt.XLA_SMALL_LOOP_BYTES) so that the
-    solver's while loop runs as one compiled kernel (bench/xla_loops.py: 18 % less time per
+    solver's while loop runs as one compiled kernel (bench/xla_loops.py: 16 % less time per
     iteration): a library call in the loop body (LAPACK, say) would quietly undo it."""
     import jax
 
