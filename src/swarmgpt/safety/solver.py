@@ -131,6 +131,11 @@ def _pad(x: jax.Array, width: int, axis: int = -1) -> jax.Array:
     return jnp.pad(x, widths)
 
 
+#: The lift's row segments, in order: the constrained rows (waypoint, position, velocity and
+#: acceleration; the thrust slot reads the acceleration's), then η and the knots.
+_LIFT_SLOTS = (_WAYPOINT, _BOX, _SPEED, _ACCEL, _ETA, _KNOTS)
+
+
 class _Layout(NamedTuple):
     """How the rows grid's slots sit among the lift's distinct rows.
 
@@ -147,8 +152,15 @@ class _Layout(NamedTuple):
     width: int
 
     @property
+    def starts(self) -> dict[int, int]:
+        """Each grid slot's first row in the lift (:data:`_LIFT_SLOTS`)."""
+        ends = np.cumsum([self.counts[s] for s in _LIFT_SLOTS])
+        starts = {slot: int(end - self.counts[slot]) for slot, end in zip(_LIFT_SLOTS, ends)}
+        return {**starts, _THRUST: starts[_ACCEL]}
+
+    @property
     def constrained(self) -> int:
-        return sum(self.counts[:_THRUST])
+        return self.starts[_ETA]
 
 
 def _layout(data: HorizonData, problem: DroneProblem) -> _Layout:
@@ -161,9 +173,7 @@ def _layout(data: HorizonData, problem: DroneProblem) -> _Layout:
 def _expand(lifted: jax.Array, layout: _Layout) -> jax.Array:
     """The rows grid (3, 7, B) of the lift's rows ``lifted`` (3, C) (static slices: XLA's
     gathers cost more than the products they would save)."""
-    starts = dict(zip((_WAYPOINT, _BOX, _SPEED, _ACCEL, _ETA, _KNOTS),
-                      np.cumsum((0,) + tuple(layout.counts[s] for s in (_WAYPOINT, _BOX, _SPEED, _ACCEL, _ETA)))))
-    starts[_THRUST] = starts[_ACCEL]
+    starts = layout.starts
     slots = [_pad(lifted[:, starts[s]:starts[s] + count], layout.width) for s, count in enumerate(layout.counts)]
     return jnp.stack(slots, axis=1)
 
@@ -171,9 +181,11 @@ def _expand(lifted: jax.Array, layout: _Layout) -> jax.Array:
 def _gather_targets(targets: jax.Array, layout: _Layout) -> jax.Array:
     """The targets of the grid (3, 7, B) on the lift's constrained rows (3, W + 3R): the
     transpose of :func:`_expand` there (the acceleration rows take the thrust slot's too)."""
-    W, R = layout.counts[_WAYPOINT], layout.counts[_BOX]
-    return jnp.concatenate([targets[:, _WAYPOINT, :W], targets[:, _BOX, :R], targets[:, _SPEED, :R],
-                            targets[:, _ACCEL, :R] + targets[:, _THRUST, :R]], axis=1)
+    def on_lift_rows(slot):
+        rows = targets[:, slot, :layout.counts[slot]]
+        return rows + targets[:, _THRUST, :layout.counts[slot]] if slot == _ACCEL else rows
+
+    return jnp.concatenate([on_lift_rows(slot) for slot in _LIFT_SLOTS[:_LIFT_SLOTS.index(_ETA)]], axis=1)
 
 
 def stack_families(f: _Families, width: int) -> _Grid:
@@ -446,7 +458,9 @@ def prepare(data: HorizonData, problem: DroneProblem, settings: SolverSettings) 
     T = jnp.swapaxes(chol_inverse, 1, 2) @ U
     width = _slot_width(data, problem)
     identity = jnp.broadcast_to(jnp.eye(T.shape[2]), T.shape)
-    rows = jnp.concatenate([G_wp, data.G_pos, data.G_vel, data.G_acc, identity, data.P_eta], axis=1)
+    maps = {_WAYPOINT: G_wp, _BOX: data.G_pos, _SPEED: data.G_vel, _ACCEL: data.G_acc, _ETA: identity,
+            _KNOTS: data.P_eta}
+    rows = jnp.concatenate([maps[slot] for slot in _LIFT_SLOTS], axis=1)
     families = _knot_values(offset, problem.wp_rows, problem.nb_knots, data, settings)
     w = penalty_weights(settings)
     # The η and knot slots are masked: any weight but 0 (λ/(ρw) must stay 0 there) will do.
