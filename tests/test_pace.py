@@ -79,6 +79,22 @@ def test_the_time_law_starts_and_ends_on_its_beats_at_rest():
     assert spread.min() >= 1 / PACE_SPREAD - 1e-12 and spread.max() <= PACE_SPREAD + 1e-12
 
 
+def test_an_action_shorter_than_the_smoothing_window_gets_a_pace_per_beat():
+    """A 4-beat action (one bar) whose loudness varies: the pace has one value per beat, each
+    the window's average cut at the run's ends (a 200-drone design of a fresh song crashed in
+    the interpolation when the pace came back the window's length, 5)."""
+    pace = beat_pace(np.array([-30.0, -12.0, -30.0, -12.0]))
+    smoothed = smoothed_pace(pace)
+    assert smoothed.shape == (4,)
+    window = np.array([0.5, 1.0, 1.0, 1.0, 0.5])
+    by_hand = [sum(window[k - i + 2] * pace[k] for k in range(4) if abs(k - i) <= 2)
+               / sum(window[k - i + 2] for k in range(4) if abs(k - i) <= 2) for i in range(4)]
+    expected = np.clip(np.array(by_hand) / np.mean(by_hand), 1 / PACE_SPREAD, PACE_SPREAD)
+    np.testing.assert_allclose(smoothed, expected, rtol=1e-12)
+    law = loudness_progress(np.linspace(0.0, 1.0, 4), pace)
+    assert law is not None and law(np.array([0.0]))[0] == 0.0 and law(np.array([1.0]))[0] == pytest.approx(1.0)
+
+
 def test_a_pace_that_would_break_a_limit_falls_back_to_the_even_pace(config):
     # a short fast turn: the even pace keeps the limits, the loudness pace would not
     start = np.asarray(config.positions, dtype=float)

@@ -85,7 +85,12 @@ def smoothed_pace(pace: np.ndarray, beats: int = PACE_SMOOTHING_BEATS) -> np.nda
     half = beats // 2
     window = np.ones(2 * half + 1)
     window[[0, -1]] = 0.5 if beats % 2 == 0 else 1.0
-    total = np.convolve(pace, window, mode="same") / np.convolve(np.ones_like(pace), window, mode="same")
+    # The centred part of the full convolutions: "same" would return the window's length for a
+    # run shorter than the window (an action of a bar or less).
+    def centred(x):
+        return np.convolve(x, window, mode="full")[half:half + x.size]
+
+    total = centred(pace) / centred(np.ones_like(pace))
     return np.clip(total / total.mean(), 1.0 / PACE_SPREAD, PACE_SPREAD)
 
 
