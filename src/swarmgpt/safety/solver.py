@@ -424,7 +424,8 @@ class SolveContext(NamedTuple):
         its eigen-coordinates z (η = T z): lift = rows T (3, C, n) and the cost gradient at
         η = 0 as Tᵀ ∇ (3, n). An iteration then needs one product with the transpose of the
         lift's constrained rows (the right-hand side) and one with the lift (every row, the
-        knots and η), whatever ρ is.
+        knots and η), whatever ρ is. lift_constrained: those rows, (3, W + 3R, n), kept apart:
+        sliced inside the loop, they were copied at every iteration.
     base: the families' values at η = 0. weight: each entry's penalty weight
         (:func:`penalty_weights`, broadcast). mask: 1 where an entry is enforced, 0 on padding
         and on the knot and η slots. All grids.
@@ -436,6 +437,7 @@ class SolveContext(NamedTuple):
     rows: jax.Array
     mu: jax.Array
     lift: jax.Array
+    lift_constrained: jax.Array
     gradient: jax.Array
     base: _Grid
     weight: _Grid
@@ -468,9 +470,11 @@ def prepare(data: HorizonData, problem: DroneProblem, settings: SolverSettings) 
                    collision=jnp.asarray(w.collision))
     masks = jax.tree_util.tree_map(lambda m, v: jnp.broadcast_to(m, v.shape), _masks(problem), families)
     mask = stack_families(masks, width)
+    lift = jnp.einsum("acn,anm->acm", rows, T)
     return SolveContext(
         offset=offset, zeta_pinned=jnp.einsum("zp,ap->az", data.pin_inverse, problem.pin), rows=rows, mu=mu,
-        lift=jnp.einsum("acn,anm->acm", rows, T), gradient=jnp.einsum("anm,an->am", T, gradient0),
+        lift=lift, lift_constrained=lift[:, :_layout(data, problem).constrained],
+        gradient=jnp.einsum("anm,an->am", T, gradient0),
         base=stack_families(families, width), weight=weight, mask=mask, waypoints=_pad(problem.wp_target, width))
 
 
@@ -506,7 +510,7 @@ def am_iteration(data: HorizonData, problem: DroneProblem, settings: SolverSetti
                                     it.aux, ctx.base, it.lam, ctx.mask, ctx.weight)
     layout = _layout(data, problem)
     targets = _gather_targets(_row_targets(target, settings), layout)
-    rhs = jnp.einsum("acn,ac->an", ctx.lift[:, :layout.constrained], targets) - ctx.gradient
+    rhs = jnp.einsum("acn,ac->an", ctx.lift_constrained, targets) - ctx.gradient
     lifted = jnp.einsum("acn,an->ac", ctx.lift, rhs / (1.0 + rho * ctx.mu))
     values = _values(_expand(lifted, layout), ctx, settings)
     alpha = settings.relaxation
