@@ -26,10 +26,9 @@ _os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 #: loop is far above XLA's own threshold and spent much of each iteration on dispatch. Compiled
 #: whole, an iteration takes 16 % less time (bench/xla_loops.py: 17.9 → 15.1 µs). XLA reads its
 #: flags once, when JAX starts its CPU client at its first computation, so this is set here, at
-#: import (in a process that already ran a JAX computation it has no effect: the filter is then
-#: slower); a user's own
-#: ``xla_backend_extra_options`` in ``XLA_FLAGS`` wins, and ``SWARMGPT_XLA_DEFAULTS=1`` keeps
-#: XLA's defaults.
+#: import (imported after a JAX computation has run, it has no effect and the filter is slower).
+#: A user's own ``xla_backend_extra_options`` in ``XLA_FLAGS`` wins, and
+#: ``SWARMGPT_XLA_DEFAULTS=1`` keeps XLA's defaults.
 XLA_SMALL_LOOP_BYTES = 1_000_000_000
 if not _os.environ.get("SWARMGPT_XLA_DEFAULTS") and "xla_backend_extra_options" not in _os.environ.get("XLA_FLAGS", ""):
     _os.environ["XLA_FLAGS"] = " ".join(filter(None, [

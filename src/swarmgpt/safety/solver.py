@@ -458,7 +458,8 @@ def prepare(data: HorizonData, problem: DroneProblem, settings: SolverSettings) 
     S = penalty_matrix(data, problem, settings)
     mu, U = jnp.linalg.eigh(chol_inverse @ S @ jnp.swapaxes(chol_inverse, 1, 2))
     T = jnp.swapaxes(chol_inverse, 1, 2) @ U
-    width = _slot_width(data, problem)
+    layout = _layout(data, problem)
+    width = layout.width
     identity = jnp.broadcast_to(jnp.eye(T.shape[2]), T.shape)
     maps = {_WAYPOINT: G_wp, _BOX: data.G_pos, _SPEED: data.G_vel, _ACCEL: data.G_acc, _ETA: identity,
             _KNOTS: data.P_eta}
@@ -473,7 +474,7 @@ def prepare(data: HorizonData, problem: DroneProblem, settings: SolverSettings) 
     lift = jnp.einsum("acn,anm->acm", rows, T)
     return SolveContext(
         offset=offset, zeta_pinned=jnp.einsum("zp,ap->az", data.pin_inverse, problem.pin), rows=rows, mu=mu,
-        lift=lift, lift_constrained=lift[:, :_layout(data, problem).constrained],
+        lift=lift, lift_constrained=lift[:, :layout.constrained],
         gradient=jnp.einsum("anm,an->am", T, gradient0),
         base=stack_families(families, width), weight=weight, mask=mask, waypoints=_pad(problem.wp_target, width))
 
