@@ -12,7 +12,9 @@ from swarmgpt.safety.types import SafetyReport, Violation
 
 
 def _config(start, max_neighbours):
-    return SwarmConfig(positions=start, arena=arena_for(start)).with_filter(max_neighbours=max_neighbours)
+    # The drones' own solves are under test: the crossing is not spread out beforehand.
+    return SwarmConfig(positions=start, arena=arena_for(start)).with_filter(max_neighbours=max_neighbours,
+                                                                           spread_crossings=False)
 
 
 def test_the_filter_records_where_more_drones_were_near_than_it_constrains():
@@ -44,14 +46,20 @@ def _collision(i, j, t):
     return Violation("collision", (i, j), t, t + 0.2, 0.5, 1.0, f"drones {i} and {j} inside")
 
 
-def test_a_collision_after_crowding_gets_a_hint_naming_the_limit():
+def _hovering_crowd():
+    """Four drones hovering for 10 s, drone 1 recorded as crowded at 5 s (more drones near than
+    slots): config, reference, trajectories."""
     start = scenes.grid(4, 0.8, 1.0)
     config = _config(start, 2)
     reference = scenes.reference_from_waypoints(np.array([0.0, 10.0]), np.stack([start, start], axis=1))
     trajectories = filter_reference(reference, config)
     crowded = np.zeros_like(trajectories.converged)
-    crowded[40, 1] = True  # 5 s: drone 1 had more drones near than slots
-    trajectories = dataclasses.replace(trajectories, crowded=crowded)
+    crowded[40, 1] = True
+    return config, reference, dataclasses.replace(trajectories, crowded=crowded)
+
+
+def test_a_collision_after_crowding_gets_a_hint_naming_the_limit():
+    config, reference, trajectories = _hovering_crowd()
     report = _report(_collision(0, 1, 8.0),  # within a horizon (6.25 s) after the crowding: hinted
                      _collision(2, 3, 8.0),  # neither drone crowded: no hint
                      _collision(0, 1, 2.0),  # before the crowding: no hint
@@ -64,3 +72,19 @@ def test_a_collision_after_crowding_gets_a_hint_naming_the_limit():
     assert crowding_hints(dataclasses.replace(trajectories, crowded=None), report, config) == []
     # A certified show has nothing to explain.
     assert crowding_hints(trajectories, certify(trajectories, config, reference), config) == []
+
+
+def test_the_filter_says_how_far_it_spread_a_crossing_and_is_silent_where_it_did_not():
+    from swarmgpt.safety.hints import filter_notes, spread_note
+
+    config, _, trajectories = _hovering_crowd()
+    report = _report(_collision(0, 1, 8.0))
+    assert trajectories.spread_m is not None and not trajectories.spread_m.any()  # hovering: nothing spread
+    assert spread_note(dataclasses.replace(trajectories, spread_m=None)) is None
+    assert spread_note(dataclasses.replace(trajectories, spread_m=np.zeros(trajectories.n_drones))) is None
+    moved = np.zeros(trajectories.n_drones)
+    moved[1] = 0.42
+    note = spread_note(dataclasses.replace(trajectories, spread_m=moved))
+    assert f"1 of {trajectories.n_drones} drones up to 0.42 m" in note
+    notes = filter_notes(dataclasses.replace(trajectories, spread_m=moved), report, config)
+    assert notes[0] == note and notes[1:] == crowding_hints(trajectories, report, config)

@@ -182,13 +182,18 @@ def test_reference_for_another_swarm_is_refused():
         filter_reference(reference, _config(scenes.grid(4, 0.8, 1.0)))
 
 
+#: The tests below put the drones' own solves under stress (starved, crowded): the crossing is not
+#: spread out beforehand, which would take the stress away (tests/test_safety_spread.py).
+UNSPREAD = {"spread_crossings": False}
+
+
 def _starved_crossing(iterations):
     """8 drones crossing through the centre of a 1.4 m circle at a small envelope, with only
     ``iterations`` per attempt: most solves cannot meet their beats and end on a fallback."""
     reference = scenes.antipodal_swap(8, 0.7, 1.2, 3.0)
     start = reference.pos[:, 0]
     config = SwarmConfig(positions=start, arena=arena_for(np.concatenate([start, reference.waypoint_pos.reshape(-1, 3)])),
-                         radii=(0.075, 0.075, 0.18)).with_filter(max_iterations=iterations)
+                         radii=(0.075, 0.075, 0.18)).with_filter(max_iterations=iterations, **UNSPREAD)
     return _filter_and_certify(reference, config)
 
 
@@ -222,7 +227,7 @@ def test_a_crossing_through_one_point_starved_of_iterations_never_breaks_a_limit
     reference = scenes.antipodal_swap(drones, 1.5, 1.2, 4.0)
     start = reference.pos[:, 0]
     config = SwarmConfig(positions=start, arena=arena_for(np.concatenate([start, reference.waypoint_pos.reshape(-1, 3)])),
-                         radii=(0.125, 0.125, 0.3)).with_filter(max_iterations=iterations)
+                         radii=(0.125, 0.125, 0.3)).with_filter(max_iterations=iterations, **UNSPREAD)
     trajectories, report = _filter_and_certify(reference, config)
     assert (trajectories.fallback == BRAKING).any()
     assert report.safe, report.verdict()
@@ -255,7 +260,8 @@ def test_a_crowd_larger_than_the_neighbour_slots_is_safe(slots):
     for budget in (570, 600, 630):
         config = SwarmConfig(positions=start,
                              arena=arena_for(np.concatenate([start, reference.waypoint_pos.reshape(-1, 3)])),
-                             radii=(0.125, 0.125, 0.3)).with_filter(max_neighbours=slots, max_iterations=budget)
+                             radii=(0.125, 0.125, 0.3)).with_filter(max_neighbours=slots, max_iterations=budget,
+                                                                   **UNSPREAD)
         trajectories, report = _filter_and_certify(reference, config)
         assert trajectories.crowded.mean() > 0.4
         assert report.safe, [v.message for v in report.violations]

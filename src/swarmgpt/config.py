@@ -122,6 +122,9 @@ class FilterSettings:
     max_iterations: int = 600
     max_neighbours: int = 10
     neighbour_factor: float = 1.5  # neighbours within this × envelope are constrained
+    #: Before the solves, where the reference lets drones touch, plan smooth offsets for the whole
+    #: swarm that keep them apart (:mod:`swarmgpt.safety.spread`); the beats stay where they are.
+    spread_crossings: bool = True
 
 
 @dataclasses.dataclass(frozen=True)
@@ -353,6 +356,9 @@ def config_from_dict(data: dict[str, Any], drones: int | None = None, source: st
     for key in ("rate_hz", "neighbour_factor"):
         if key in filter_table:
             filter_table[key] = _positive(filter_table[key], f"{source}: filter.{key}")
+    if not isinstance(filter_table.get("spread_crossings", True), bool):
+        raise ConfigError(f"{source}: filter.spread_crossings must be true or false, "
+                          f"got {filter_table['spread_crossings']!r}")
     settings = FilterSettings(**filter_table)
 
     ground = None
@@ -478,4 +484,5 @@ thrust_max_g = 1.5    # ‖a + g‖ ≤ 1.5 g
 rate_hz = 8.0         # safety-filter steps per second
 horizon = 50          # steps looked ahead (6.25 s at 8 Hz)
 max_iterations = 600  # per solve; crowded crossings need 400–800
+spread_crossings = true  # plan crowded crossings for the whole swarm first (beats unchanged)
 '''

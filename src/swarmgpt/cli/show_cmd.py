@@ -54,7 +54,8 @@ def save_preview(show: Show, report) -> None:
 
 
 def certificate_table(report: SafetyReport, title: str, hints: Sequence[str] = ()) -> Table:
-    """The certificate's figures and violations, then the filter's ``hints`` about their causes."""
+    """The certificate's figures and violations, then the filter's ``hints``: what it changed in
+    the design and the likeliest causes of the violations."""
     table = Table(title=title, show_header=False)
     flight = "[bold green]SAFE[/]" if report.safe else "[bold red]NOT SAFE[/]"
     table.add_row("safe to fly", flight + f" (separation, speed, thrust, arena; sampled at "
@@ -135,7 +136,7 @@ def print_summary(show: Show, started: float, timings: dict[str, float]) -> None
     """The closing summary: song, beats, design, asked -> got, certificate figures and time spent."""
     version = show.current
     choreography = version.choreography
-    from swarmgpt.safety.hints import crowding_hints
+    from swarmgpt.safety.hints import filter_notes
 
     if version.brief is not None:
         console.print(f"[bold]reading[/] {version.brief['reading']}")
@@ -143,7 +144,7 @@ def print_summary(show: Show, started: float, timings: dict[str, float]) -> None
             console.print(brief_table(version.brief))
         if not version.brief.get("changed", True):
             console.print(f"[yellow]nothing changed[/]: no new version; version {version.number} stays current")
-    hints = crowding_hints(version.trajectories, version.report, show.config)
+    hints = filter_notes(version.trajectories, version.report, show.config)
     console.print(certificate_table(version.report, f"{show.folder} · version {version.number}", hints))
     for line in version.repairs:
         console.print(f"[yellow]repaired[/] {line}")
@@ -248,7 +249,7 @@ def check(
     folder: Path = typer.Argument(..., help="A show folder written by `swarmgpt create`."),
     as_json: bool = typer.Option(
         False, "--json", help="Print the certificate as one JSON object, with `filter_hints`: the filter's "
-                              "own account of why drones collided, where it has one."),
+                              "own account of what it changed and of why drones collided, where it has one."),
     version: Optional[int] = typer.Option(None, "--version", help="Check this version instead of the current one."),
     strict: bool = typer.Option(False, "--strict", help=STRICT_HELP),
 ) -> None:
@@ -259,10 +260,10 @@ def check(
     Exit codes: 0 safe to fly (beats missed are listed, not failed), 1 NOT SAFE to fly, 2 bad
     input (not a show folder, unreadable files), 3 safe but missed a beat (only with --strict)."""
     from swarmgpt import pipeline
-    from swarmgpt.safety.hints import crowding_hints
+    from swarmgpt.safety.hints import filter_notes
 
     show, report = pipeline.recertify(folder, version)
-    hints = crowding_hints(show.current.trajectories, report, show.config)
+    hints = filter_notes(show.current.trajectories, report, show.config)
     if as_json:
         typer.echo(json.dumps({**report.to_dict(), "filter_hints": hints}))
     else:

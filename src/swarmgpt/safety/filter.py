@@ -1,5 +1,10 @@
 """The distributed receding-horizon safety filter: Reference in, Trajectories out.
 
+Before the first step, where the reference lets drones touch each other's envelope between beats,
+their crossing is planned for the whole swarm at once (:mod:`swarmgpt.safety.spread`, ``[filter]
+spread_crossings``): the drones then track references that keep them apart instead of meeting
+head-on, and the steps below make what is flown safe, as for any reference.
+
 At each control step k every drone solves its horizon problem (:mod:`swarmgpt.safety.solver`)
 against its neighbours' latest predictions. Drones are visited in order inside one step
 (Gauss–Seidel): drone r sees the fresh plans of drones < r and the shifted plans of drones > r, so
@@ -70,6 +75,7 @@ from swarmgpt.safety.flown import dense_from_knots, interpolation_weights
 from swarmgpt.safety.problem import HorizonData, SolverSettings, build_horizon, solver_settings
 from swarmgpt.safety.solver import (DroneProblem, SolveResult, knots_of_plan, plan_violation, solve,
                                     waypoints_out_of_reach)
+from swarmgpt.safety.spread import spread_crossings
 from swarmgpt.safety.types import SafetyInputError, Trajectories
 
 #: Dense output: at least this rate, and a whole number of samples per control step.
@@ -586,6 +592,19 @@ def _control_rate_reference(reference: Reference, rate_hz: float) -> np.ndarray:
     return out
 
 
+def _spread(reference: Reference, ref_pos: np.ndarray, config: SwarmConfig, settings: SolverSettings):
+    """The crowded crossings of ``ref_pos`` (N, S, 3) spread out, on the solver's own terms (its
+    inflated envelope Θ′, speed limit and room), and only while airborne (a ground-to-ground
+    show's take-off and landing stay as the motion stage planned them)."""
+    start = float(reference.t[0])
+    window = None
+    if reference.phases is not None:
+        window = (float(reference.phases[1]) - start, float(reference.phases[2]) - start)
+    return spread_crossings(ref_pos, settings.dt, np.asarray(reference.waypoint_times, dtype=float) - start,
+                            np.asarray(reference.waypoint_mask, dtype=bool), np.asarray(settings.theta),
+                            settings.v_max, np.asarray(settings.box_lo), np.asarray(settings.box_hi), window)
+
+
 def _step_inputs_builder(reference: Reference, ref_pos: np.ndarray, settings: SolverSettings):
     """A function k ↦ StepInputs for control step k."""
     K, dt = settings.horizon, settings.dt
@@ -645,6 +664,10 @@ def filter_reference(reference: Reference, config: SwarmConfig, progress: Progre
     settings = solver_settings(config)
     data = HorizonData(*(jnp.asarray(a) for a in build_horizon(settings)))
     ref_pos = _control_rate_reference(reference, config.filter.rate_hz)
+    spread_m = np.zeros(config.n_drones)
+    if config.filter.spread_crossings:
+        spread = _spread(reference, ref_pos, config, settings)
+        ref_pos, spread_m = spread.pos, spread.offset_m
     inputs_at, n_steps = _step_inputs_builder(reference, ref_pos, settings)
 
     start = np.asarray(reference.pos[:, 0], dtype=float)
@@ -679,4 +702,5 @@ def filter_reference(reference: Reference, config: SwarmConfig, progress: Progre
         control_rate_hz=float(config.filter.rate_hz),
         ref_pos=applied[:, :, :, 0].copy(), ref_vel=applied[:, :, :, 1].copy(),
         iterations=iterations, converged=converged, residual=residual, fallback=fallback, crowded=crowded,
-        phases=None if reference.phases is None else np.asarray(reference.phases, dtype=float))
+        phases=None if reference.phases is None else np.asarray(reference.phases, dtype=float),
+        spread_m=spread_m)

@@ -43,6 +43,9 @@ class Trajectories:
         phases: [liftoff, airborne, landing, touchdown] times of a ground-to-ground flight,
             shape (4,), s (the reference's); None for a show flown only in the air. ``t`` then
             runs from liftoff (t[0] < 0: the song starts at t = 0) to after touchdown.
+        spread_m: how far the filter moved each drone's reference between its beats to keep a
+            crowded crossing apart (:mod:`swarmgpt.safety.spread`), the largest offset, shape
+            (n_drones,), m (0 where it was not moved); None for trajectories saved before it.
     """
 
     rate_hz: float
@@ -59,6 +62,7 @@ class Trajectories:
     fallback: np.ndarray
     crowded: np.ndarray | None = None
     phases: np.ndarray | None = None
+    spread_m: np.ndarray | None = None
 
     @property
     def n_drones(self) -> int:

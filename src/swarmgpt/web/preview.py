@@ -362,8 +362,8 @@ def locate(folder: Path, version: int | None = None) -> tuple[Path, str, int]:
 def version_summary(show: Show) -> dict[str, Any]:
     """What the page shows of a show beside the 3-D view: versions (each with its "asked ->
     got" brief where known), the conversation, the current certificate (``safe`` to fly and
-    ``on_beat``) and the filter's hints."""
-    from swarmgpt.safety.hints import crowding_hints
+    ``on_beat``) and the filter's notes (what it changed, why drones collided)."""
+    from swarmgpt.safety.hints import filter_notes
 
     # The brief says what was asked and what the version got; shows made before it have none.
     current_brief = getattr(show.current, "brief", None)
@@ -378,7 +378,7 @@ def version_summary(show: Show) -> dict[str, Any]:
             "versions": versions, "conversation": list(show.conversation),
             "brief": current_brief,
             "certificate": show.current.report.to_dict(),
-            "filter_hints": crowding_hints(trajectories, show.current.report, show.config)}
+            "filter_hints": filter_notes(trajectories, show.current.report, show.config)}
 
 
 def stored_summary(folder: Path, loaded: Show | None = None) -> dict[str, Any]:
