@@ -3,7 +3,7 @@
 For every song × swarm size × prompt it runs ``pipeline.create_from_prompt`` with the embedded
 model (or the endpoint in ``OPENAI_BASE_URL``) and prints one JSON object: per run whether the
 show is safe to fly, on the beat, certified; its violations per kind; the repairs the motion
-stage made; seconds per stage; the take-off and landing figures; and a summary (share certified
+stage made; how far the filter spread a crowded crossing (the largest offset, m); seconds per stage; the take-off and landing figures; and a summary (share certified
 per size, mean seconds per stage). With ``--baseline REV`` the same runs go through the package
 as it was at git revision REV too (bench/baseline.py), in the same process, and the summary
 compares the two.
@@ -31,6 +31,8 @@ import time
 from importlib import import_module
 from pathlib import Path
 
+import numpy as np
+
 os.environ.setdefault("SCIPY_ARRAY_API", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the test songs
 
@@ -56,7 +58,6 @@ def song_path(name: str) -> Path:
 
 def _looped(song: Path, times: int) -> Path:
     """``song`` played ``times`` times in a row, as a WAV file in the temp folder."""
-    import numpy as np
     import soundfile
 
     out = Path(tempfile.gettempdir()) / f"{song.stem}-x{times}.wav"
@@ -71,6 +72,11 @@ def _first_flight_only(pipeline) -> None:
     fly = pipeline.build_version
     pipeline.build_version = lambda *args, **kwargs: fly(*args, **{**kwargs, "max_repairs": 0})
     pipeline.safety_request = lambda *args, **kwargs: None
+
+
+def _spread_max(trajectories) -> float | None:
+    offsets = getattr(trajectories, "spread_m", None)
+    return None if offsets is None else round(float(np.max(offsets)), 3)
 
 
 def run(package, song: Path, drones: int, prompt: str, seed: int) -> dict:
@@ -97,6 +103,8 @@ def run(package, song: Path, drones: int, prompt: str, seed: int) -> dict:
             "min_scaled_distance": round(report.min_scaled_distance, 3),
             "max_speed_mps": round(report.max_speed_mps, 3),
             "max_waypoint_error_m": round(report.max_waypoint_error_m, 3),
+            # How far the filter spread a crowded crossing (None: a revision without safety.spread).
+            "spread_max_m": _spread_max(show.current.trajectories),
             "phases": getattr(report, "phases", {}),
             "seconds": {k: round(v, 1) for k, v in timings.items()},
             "wall_s": round(time.perf_counter() - started, 1),
