@@ -3,8 +3,9 @@
 For every song × swarm size × prompt it runs ``pipeline.create_from_prompt`` with the embedded
 model (or the endpoint in ``OPENAI_BASE_URL``) and prints one JSON object: per run whether the
 show is safe to fly, on the beat, certified; its violations per kind; the repairs the motion
-stage made; how far the filter spread a crowded crossing (the largest offset, m); seconds per stage; the take-off and landing figures; and a summary (share certified
-per size, mean seconds per stage). With ``--baseline REV`` the same runs go through the package
+stage made; how far the filter spread a crowded crossing (the largest offset, m); seconds per
+stage; the take-off and landing figures; and a summary (share certified per size, mean seconds
+per stage). With ``--baseline REV`` the same runs go through the package
 as it was at git revision REV too (bench/baseline.py), in the same process, and the summary
 compares the two.
 
@@ -130,10 +131,11 @@ def summary(runs: list[dict]) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--songs", nargs="+", default=["demo", "dance_128", "ballad_72"])
-    parser.add_argument("--sizes", nargs="+", type=int, default=[10, 50, 200])
+    parser.add_argument("--songs", nargs="+", default=["demo", "dance_128", "ballad_72"],
+                        help="'demo', 'demo_3min' or a test song's name (tests/songs.py)")
+    parser.add_argument("--sizes", nargs="+", type=int, default=[10, 50, 200], help="swarm sizes (drones)")
     parser.add_argument("--prompts", type=int, default=len(PROMPTS), help="how many of the prompts")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="the model's sampling seed")
     parser.add_argument("--baseline", default=None, help="git revision to run side by side")
     parser.add_argument("--baseline-sizes", nargs="+", type=int, default=None,
                         help="swarm sizes the baseline runs at too (default: all of --sizes)")
